@@ -1,0 +1,108 @@
+import numpy as np
+import pytest
+from gradcheck import check_grad
+
+from snnrl.autograd import Tensor
+from snnrl.nets import MLP, Linear
+from snnrl.optim import Adam
+
+
+def test_linear_shapes_and_pytorch_init():
+    layer = Linear(400, 30, np.random.default_rng(0))
+    assert layer.weight.shape == (400, 30) and layer.bias.shape == (30,)
+    assert layer.weight.dtype == np.float32
+    bound = 1 / np.sqrt(400)
+    assert np.abs(layer.weight.data).max() <= bound and np.abs(layer.weight.data).max() > 0.9 * bound
+
+
+def test_mlp_gradients_float64():
+    net = MLP((3, 5, 2), "tanh", "tanh", rng=np.random.default_rng(1), dtype=np.float64)
+    w0, b0, w1, b1 = (p.data.copy() for p in net.parameters())
+
+    def forward(x, w0, b0, w1, b1):
+        return ((x @ w0 + b0).tanh() @ w1 + b1).tanh()
+    check_grad(forward, np.random.default_rng(2).standard_normal((4, 3)), w0, b0, w1, b1)
+    x = np.random.default_rng(2).standard_normal((4, 3))
+    np.testing.assert_allclose(net(x).data, forward(*map(Tensor, (x, w0, b0, w1, b1))).data)
+
+
+def test_mlp_concatenates_several_inputs():
+    net = MLP((5, 8, 1), rng=np.random.default_rng(0))
+    obs, act = np.ones((7, 3), np.float32), np.ones((7, 2), np.float32)
+    assert net(obs, act).shape == (7, 1)
+    assert net.preactivation is not None
+
+
+def test_unknown_activation_refused():
+    with pytest.raises(ValueError, match="unknown activation 'swish'"):
+        MLP((2, 2), activation="swish")
+
+
+def test_state_dict_round_trip_and_refusals():
+    a = MLP((3, 4, 2), rng=np.random.default_rng(0))
+    b = MLP((3, 4, 2), rng=np.random.default_rng(1))
+    state = {k: v.data.copy() for k, v in a.state_dict().items()}
+    assert list(state) == ["layers.0.weight", "layers.0.bias", "layers.1.weight", "layers.1.bias"]
+    b.load_state_dict(state)
+    x = np.ones((2, 3), np.float32)
+    np.testing.assert_array_equal(a(x).data, b(x).data)
+    with pytest.raises(ValueError, match=r"missing keys \['layers.1.bias'\]"):
+        b.load_state_dict({k: v for k, v in state.items() if k != "layers.1.bias"})
+    with pytest.raises(ValueError, match=r"unexpected keys \['layers.2.weight'\]"):
+        b.load_state_dict({**state, "layers.2.weight": np.zeros((2, 2))})
+    with pytest.raises(ValueError, match=r"layers.0.weight: expected \(3, 4\), got \(4, 3\)"):
+        b.load_state_dict({**state, "layers.0.weight": np.zeros((4, 3))})
+
+
+def test_adam_one_step_by_hand():
+    p = Tensor(np.array([1.0, -2.0]), requires_grad=True)
+    opt = Adam([p], lr=0.1, betas=(0.9, 0.999), eps=1e-8)
+    p.grad = np.array([0.5, -4.0])
+    opt.step()
+    g = np.array([0.5, -4.0])
+    m_hat = (0.1 * g) / (1 - 0.9)
+    v_hat = (0.001 * g * g) / (1 - 0.999)
+    np.testing.assert_allclose(p.data, np.array([1.0, -2.0]) - 0.1 * m_hat / (np.sqrt(v_hat) + 1e-8))
+    # the second step's moments by hand too
+    p.grad = np.array([1.0, 1.0])
+    opt.step()
+    m = 0.9 * 0.1 * g + 0.1 * 1.0
+    v = 0.999 * 0.001 * g * g + 0.001 * 1.0
+    expected_delta = 0.1 * (m / (1 - 0.81)) / (np.sqrt(v / (1 - 0.999 ** 2)) + 1e-8)
+    first = np.array([1.0, -2.0]) - 0.1 * m_hat / (np.sqrt(v_hat) + 1e-8)
+    np.testing.assert_allclose(p.data, first - expected_delta)
+
+
+def test_adam_minimises_a_quadratic():
+    target = np.array([3.0, -1.0, 0.5])
+    x = Tensor(np.zeros(3), requires_grad=True)
+    opt = Adam([x], lr=0.05)
+    for _ in range(2000):
+        opt.zero_grad()
+        ((x - target) ** 2).sum().backward()
+        opt.step()
+    np.testing.assert_allclose(x.data, target, atol=1e-3)
+
+
+def test_adam_keeps_float32():
+    p = Tensor(np.ones(3, np.float32), requires_grad=True)
+    opt = Adam([p])
+    p.grad = np.ones(3, np.float32)
+    opt.step()
+    assert p.data.dtype == np.float32
+
+
+def test_mlp_fits_regression():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (256, 2)).astype(np.float32)
+    y = (np.sin(2 * x[:, :1]) * x[:, 1:]).astype(np.float32)
+    net = MLP((2, 64, 64, 1), "tanh", rng=rng)
+    opt = Adam(net.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(1500):
+        opt.zero_grad()
+        loss = ((net(x) - Tensor(y)) ** 2).mean()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.data))
+    assert losses[-1] < losses[0] / 100, (losses[0], losses[-1])
