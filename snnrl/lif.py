@@ -1,0 +1,275 @@
+"""The spiking actor: LIF neurons, spike encoders, and STBP with a rectangular surrogate.
+
+The paper (§3) trains an actor of leaky integrate-and-fire neurons with STBP
+(Wu et al. 2018) and a rectangular pseudo-gradient; the constants it leaves open come
+from the code of Tang et al. 2020 (SDDPG), which it builds on (SPEC §1). Per layer l
+and timestep t = 1..T, with o^0_t the input spikes:
+
+    c_t = 0.5 c_{t-1} + o^{l-1}_t W + b             current, bias injected every step
+    v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t          voltage, hard reset by the last spike
+    o_t = H(v_t - V_th),  V_th = 0.5                spike
+    dH/dv ~= 1/(2a) if |v_t - V_th| < a else 0       rectangular surrogate, a = 0.5
+
+States start at zero on every call. The output layer's spike count over T steps is the
+action (rate decoding, 2 count/T - 1), or feeds a learned linear readout per action
+(population decoding, PopSAN: Tang et al., CoRL 2020).
+
+The forward over all layers and timesteps is ONE op of the autograd graph (`stbp()`):
+it runs layer by layer, so each layer's synaptic input for all T steps is one matmul,
+and its backward is the STBP recursion written out in `lif_backward()`. `run_composed()`
+builds the same network from autograd primitives; the tests check one against the other.
+"""
+
+import numpy as np
+
+from snnrl.autograd import Tensor, op
+from snnrl.nets import Linear, load_named, named_parameters
+
+CURRENT_DECAY = 0.5      # alpha: c_t = alpha c_{t-1} + I_t            (Tang et al. 2020)
+VOLTAGE_DECAY = 0.75     # beta:  v_t = beta v_{t-1} (1 - o_{t-1}) + c_t
+V_TH = 0.5               # firing threshold
+SURROGATE_HALF_WIDTH = 0.5                      # a: the rectangle spans |v - V_th| < a
+SURROGATE_SCALE = 1.0 / (2 * SURROGATE_HALF_WIDTH)  # 1/(2a) = 1: the rectangle's height
+ENCODINGS = ("bernoulli", "deterministic")
+DECODINGS = ("rate", "population")
+
+
+# ---- encoders ----------------------------------------------------------------
+
+def split_signed(obs):
+    """Each value x in [-1, 1] becomes two firing probabilities (max(x, 0), max(-x, 0))."""
+    x = np.clip(obs, -1.0, 1.0)
+    return np.concatenate([np.maximum(x, 0), np.maximum(-x, 0)], axis=-1)
+
+
+def encode_bernoulli(obs, timesteps, rng, dtype=np.float32):
+    """Spikes [T, B, 2 n]: each neuron fires at each step with its probability (Tang et al.)."""
+    p = split_signed(obs)
+    return (rng.random((timesteps,) + p.shape) < p).astype(dtype)
+
+
+def encode_deterministic(obs, timesteps, dtype=np.float32):
+    """A regular train [T, B, 2 n] of exactly round(p T) spikes, spread evenly over T steps.
+
+    Step t (1..T) fires when t p' crosses an integer, p' = round(p T) / T.
+    """
+    p = np.round(split_signed(obs) * timesteps) / timesteps
+    t = np.arange(timesteps + 1).reshape((-1,) + (1,) * p.ndim)
+    crossed = np.floor(t * p + 1e-6)  # +1e-6: t p' lands on integers up to rounding
+    return np.diff(crossed, axis=0).astype(dtype)
+
+
+# ---- one LIF layer over T steps: forward and its STBP backward ------------------
+
+def lif_forward(current, ramp=False):
+    """Voltages and spikes [T, B, n] of a LIF layer driven by input currents I_t = o_t W + b.
+
+    `ramp=True` replaces the Heaviside spike by its surrogate's antiderivative
+    clip((v - V_th + a) / (2a), 0, 1), a forward whose exact derivative is the rectangle:
+    the gradient check runs it against finite differences (STYLE.md 5).
+    """
+    voltage, spikes = np.empty_like(current), np.empty_like(current)
+    c = np.zeros_like(current[0])
+    v = np.zeros_like(current[0])
+    o = np.zeros_like(current[0])
+    for t in range(current.shape[0]):   # in place: the arrays of one step stay in cache
+        c *= CURRENT_DECAY
+        c += current[t]                  # c_t = 0.5 c_{t-1} + x_t W + b
+        v *= VOLTAGE_DECAY
+        v *= 1 - o
+        v += c                           # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
+        if ramp:
+            o = np.clip((v - V_TH + SURROGATE_HALF_WIDTH) * SURROGATE_SCALE, 0, 1)
+        else:
+            o = np.greater(v, V_TH).astype(current.dtype)   # o_t = H(v_t - V_th)
+        voltage[t], spikes[t] = v, o
+    return voltage, spikes
+
+
+def surrogate(voltage):
+    """dH/dv ~= 1/(2a) on |v - V_th| < a, else 0 (the rectangle of STBP, Wu et al. 2018)."""
+    window = np.abs(voltage - V_TH) < SURROGATE_HALF_WIDTH
+    return window.astype(voltage.dtype) * SURROGATE_SCALE
+
+
+def lif_backward(grad_spikes, voltage, spikes, detach_reset=False):
+    """STBP through time for one layer: dL/dI_t from g_t = dL/do_t|spatial (from above).
+
+    Backwards from t = T, with dL/dv_{T+1} = dL/dc_{T+1} = 0 (Wu et al. 2018, Eq. 6-7),
+    h_t = dH/dv(v_t) the surrogate:
+        dL/do_t = g_t - beta v_t dL/dv_{t+1}                   (o_t resets v_{t+1})
+        dL/dv_t = dL/do_t h_t + beta (1 - o_t) dL/dv_{t+1}
+        dL/dc_t = dL/dv_t + alpha dL/dc_{t+1}
+        dL/dI_t = dL/dc_t
+    The first line folds into the second: dL/dv_t = g_t h_t + k_t dL/dv_{t+1}, with
+    k_t = beta (1 - o_t - v_t h_t) the total dv_{t+1}/dv_t. `detach_reset=True` treats
+    the reset factor (1 - o_t) as a constant (snntorch/norse): k_t = beta (1 - o_t).
+    """
+    grad_current = np.empty_like(grad_spikes)
+    dv = np.zeros_like(grad_spikes[0])   # dL/dv_{t+1}
+    dc = np.zeros_like(grad_spikes[0])   # dL/dc_{t+1}
+    h, k, gh = np.empty_like(dv), np.empty_like(dv), np.empty_like(dv)
+    for t in reversed(range(grad_spikes.shape[0])):   # in place, one step's arrays in cache
+        np.subtract(voltage[t], V_TH, out=h)
+        np.abs(h, out=h)
+        np.less(h, SURROGATE_HALF_WIDTH, out=h)       # h_t = 1/(2a) on |v_t - V_th| < a
+        h *= SURROGATE_SCALE
+        np.subtract(1, spikes[t], out=k)              # k_t = 1 - o_t
+        if not detach_reset:
+            np.multiply(voltage[t], h, out=gh)
+            k -= gh                                   #       - v_t h_t (through the reset)
+        k *= VOLTAGE_DECAY                            #       times beta
+        np.multiply(grad_spikes[t], h, out=gh)
+        dv *= k
+        dv += gh                                      # dL/dv_t = g_t h_t + k_t dL/dv_{t+1}
+        dc *= CURRENT_DECAY
+        dc += dv                                      # dL/dc_t = dL/dv_t + alpha dL/dc_{t+1}
+        grad_current[t] = dc                          # dL/dI_t = dL/dc_t
+    return grad_current
+
+
+def stbp(spikes, params, detach_reset=False, ramp=False, record=None):
+    """Fused op: the firing rate [B, n_out] of the last layer, count / T, for input spikes
+    [T, B, n_in] through the LIF layers with parameters [W_0, b_0, W_1, b_1, ...].
+
+    Forward layer by layer (each layer's input for all T steps is one matmul); the vjp
+    runs lif_backward() top-down, with the spatial gradient dL/do^{l-1} = dL/dI W^T and
+    the weight gradient dL/dW = sum_t o^{l-1}_t^T dL/dI_t, also one matmul each.
+    `record`, a list, receives each layer's spike arrays (for the energy accounting).
+    """
+    T, B = spikes.shape[:2]
+    inputs, voltages, outputs = [], [], []
+    x = spikes
+    for W, b in zip(params[0::2], params[1::2]):
+        current = (x.reshape(T * B, -1) @ W.data).reshape(T, B, -1)
+        current += b.data                                  # I_t = o^{l-1}_t W + b
+        v, o = lif_forward(current, ramp)
+        inputs.append(x)
+        voltages.append(v)
+        outputs.append(o)
+        x = o
+    if record is not None:
+        record[:] = [spikes] + outputs
+    rate = x.sum(axis=0) * (1.0 / T)
+
+    def vjp(g):
+        grads = [None] * len(params)
+        grad_spikes = np.broadcast_to(g * (1.0 / T), x.shape)   # d rate / d o_t = 1/T
+        for l in reversed(range(len(voltages))):
+            W = params[2 * l].data
+            grad_current = lif_backward(grad_spikes, voltages[l], outputs[l], detach_reset)
+            flat = grad_current.reshape(T * B, -1)
+            grads[2 * l] = inputs[l].reshape(T * B, -1).T @ flat     # dL/dW = sum_t o_t^T dL/dI_t
+            grads[2 * l + 1] = flat.sum(axis=0)                      # dL/db = sum_t dL/dI_t
+            if l > 0:
+                grad_spikes = (flat @ W.T).reshape(inputs[l].shape)  # dL/do^{l-1}_t, spatial
+        return grads
+    return op(rate, params, vjp)
+
+
+def spike(v, ramp=False):
+    """Autograd primitive o = H(v - V_th) with the rectangular surrogate as its backward."""
+    if ramp:
+        out = np.clip((v.data - V_TH + SURROGATE_HALF_WIDTH) * SURROGATE_SCALE, 0, 1)
+    else:
+        out = (v.data > V_TH).astype(v.dtype)
+    return op(out, (v,), lambda g: (g * surrogate(v.data),))
+
+
+def run_composed(spikes, params, detach_reset=False, ramp=False):
+    """The same network as stbp(), step by step from autograd primitives (slow; a reference)."""
+    x_t = [Tensor(s) for s in spikes]
+    for W, b in zip(params[0::2], params[1::2]):
+        c = v = o = Tensor(np.zeros((spikes.shape[1], W.shape[1]), W.dtype))
+        out_t = []
+        for x in x_t:
+            c = c * CURRENT_DECAY + x @ W + b                   # c_t = 0.5 c_{t-1} + x_t W + b
+            not_fired = 1 - (Tensor(o.data) if detach_reset else o)
+            v = v * VOLTAGE_DECAY * not_fired + c               # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
+            o = spike(v, ramp)                                  # o_t = H(v_t - V_th)
+            out_t.append(o)
+        x_t = out_t
+    total = x_t[0]
+    for o in x_t[1:]:
+        total = total + o
+    return total * (1.0 / len(x_t))
+
+
+# ---- the actor -------------------------------------------------------------------
+
+class SpikingActor:
+    """Observations -> spikes -> LIF layers -> actions in [-1, 1] (SPEC §5, §10).
+
+    obs_dim, act_dim: sizes; hidden: LIF layer widths (Tang et al. used 256-256-256);
+    timesteps: T; encoding: "bernoulli" (Tang et al.; spikes drawn from `rng`) or
+    "deterministic" (a regular train); decoding: "rate" (action = 2 count/T - 1, T + 1
+    levels) or "population" (`population` output neurons per action and a learned
+    linear readout with tanh, PopSAN); detach_reset: treat (1 - o) as a constant in the
+    backward (snntorch/norse) instead of differentiating through it (STBP, PopSAN).
+    """
+
+    def __init__(self, obs_dim, act_dim, hidden=(256, 256), timesteps=5, encoding="bernoulli",
+                 rng=None, decoding="rate", population=10, detach_reset=False, dtype=np.float32):
+        if encoding not in ENCODINGS:
+            raise ValueError(f"unknown encoding {encoding!r}; valid: {', '.join(ENCODINGS)}")
+        if decoding not in DECODINGS:
+            raise ValueError(f"unknown decoding {decoding!r}; valid: {', '.join(DECODINGS)}")
+        if int(timesteps) < 1:
+            raise ValueError(f"timesteps must be >= 1, got {timesteps}")
+        self.obs_dim, self.act_dim, self.timesteps = int(obs_dim), int(act_dim), int(timesteps)
+        self.hidden, self.encoding, self.decoding = tuple(hidden), encoding, decoding
+        self.population = int(population) if decoding == "population" else 1
+        self.detach_reset, self.dtype = detach_reset, dtype
+        self.rng = np.random.default_rng() if rng is None else rng
+        sizes = (2 * self.obs_dim,) + self.hidden + (self.act_dim * self.population,)
+        self.layers = [Linear(a, b, self.rng, dtype) for a, b in zip(sizes[:-1], sizes[1:])]
+        if decoding == "population":
+            bound = 1.0 / np.sqrt(self.population)  # as nn.Linear(population, 1) per action
+            shape = (self.act_dim, self.population)
+            self.decoder_weight = Tensor(self.rng.uniform(-bound, bound, shape).astype(dtype), True)
+            self.decoder_bias = Tensor(self.rng.uniform(-bound, bound, self.act_dim).astype(dtype), True)
+        self.last_spikes = []  # each layer's spikes [T, B, n] of the last call, input first
+
+    def encode(self, obs):
+        """Observations [B, obs_dim] in [-1, 1] -> input spikes [T, B, 2 obs_dim]."""
+        obs = np.asarray(obs, dtype=self.dtype)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"obs must have shape [B, {self.obs_dim}], got {obs.shape}")
+        if self.encoding == "bernoulli":
+            return encode_bernoulli(obs, self.timesteps, self.rng, self.dtype)
+        return encode_deterministic(obs, self.timesteps, self.dtype)
+
+    def run(self, spikes, fused=True):
+        """Input spikes [T, B, n_in] -> actions Tensor [B, act_dim] in [-1, 1]."""
+        spikes = np.asarray(spikes, dtype=self.dtype)
+        expected = (self.timesteps, 2 * self.obs_dim)
+        if spikes.ndim != 3 or (spikes.shape[0], spikes.shape[2]) != expected:
+            raise ValueError(f"spikes must have shape [{expected[0]}, B, {expected[1]}], got {spikes.shape}")
+        params = [p for layer in self.layers for p in layer.parameters()]
+        if fused:
+            rate = stbp(spikes, params, self.detach_reset, record=self.last_spikes)
+        else:
+            rate = run_composed(spikes, params, self.detach_reset)
+        if self.decoding == "rate":
+            return rate * 2.0 - 1.0                            # action = 2 count/T - 1
+        groups = rate.reshape(-1, self.act_dim, self.population)
+        return ((groups * self.decoder_weight).sum(axis=-1) + self.decoder_bias).tanh()
+
+    def __call__(self, obs):
+        return self.run(self.encode(obs))
+
+    def spike_counts(self):
+        """Spikes per sample of each layer in the last call [n_layers + 1 arrays of (B, n)]."""
+        return [s.sum(axis=0) for s in self.last_spikes]
+
+    def state_dict(self):
+        named = named_parameters(self.layers)
+        if self.decoding == "population":
+            named["decoder.weight"], named["decoder.bias"] = self.decoder_weight, self.decoder_bias
+        return named
+
+    def parameters(self):
+        return list(self.state_dict().values())
+
+    def load_state_dict(self, state):
+        load_named(self.state_dict(), state)

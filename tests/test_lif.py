@@ -1,0 +1,180 @@
+import numpy as np
+import pytest
+from gradcheck import numeric_grad
+
+from snnrl.autograd import Tensor
+from snnrl.lif import (SpikingActor, encode_bernoulli, encode_deterministic, lif_forward,
+                       run_composed, stbp, surrogate)
+
+
+def test_golden_trace_one_neuron():
+    """c_t = 0.5 c + I_t; v_t = 0.75 v (1 - o_{t-1}) + c_t; o_t = H(v_t - 0.5), by hand."""
+    current = np.array([0.4, 0.4, -0.5, 0.0, 0.3]).reshape(5, 1, 1)
+    # t1: c = 0.4,  v = 0.4                       -> no spike
+    # t2: c = 0.6,  v = 0.75*0.4 + 0.6 = 0.9      -> spike
+    # t3: c = -0.2, v = 0.75*0.9*(1-1) - 0.2      -> reset by the spike: -0.2
+    # t4: c = -0.1, v = 0.75*(-0.2) - 0.1 = -0.25
+    # t5: c = 0.25, v = 0.75*(-0.25) + 0.25 = 0.0625
+    voltage, spikes = lif_forward(current)
+    np.testing.assert_allclose(voltage.ravel(), [0.4, 0.9, -0.2, -0.25, 0.0625], atol=1e-15)
+    np.testing.assert_array_equal(spikes.ravel(), [0, 1, 0, 0, 0])
+
+
+def test_golden_trace_through_the_actor():
+    """One LIF neuron fed a constant 0.4: fires at steps 2-5, so the action is 2*4/5 - 1."""
+    actor = SpikingActor(1, 1, hidden=(), timesteps=5, encoding="deterministic", dtype=np.float64)
+    actor.load_state_dict({"layers.0.weight": np.array([[0.4], [0.0]]), "layers.0.bias": np.zeros(1)})
+    action = actor(np.array([[1.0]]))
+    np.testing.assert_allclose(action.data, [[0.6]], atol=1e-15)
+    # voltages 0.4, 0.9, then 0.7, 0.75, 0.775: each step after a spike starts from reset
+    np.testing.assert_array_equal(actor.last_spikes[1].ravel(), [0, 1, 1, 1, 1])
+
+
+def test_surrogate_is_the_rectangle():
+    v = np.array([-0.01, 0.0, 0.01, 0.5, 0.99, 1.0, 1.01])
+    np.testing.assert_array_equal(surrogate(v), [0, 0, 1, 1, 1, 0, 0])
+
+
+def random_network(seed, sizes=(8, 7, 6, 3), T=5, B=4):
+    rng = np.random.default_rng(seed)
+    spikes = (rng.random((T, B, sizes[0])) < 0.5).astype(np.float64)
+    params = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        params += [Tensor(rng.normal(0.3, 0.6, (a, b)), True), Tensor(rng.normal(0.1, 0.3, b), True)]
+    return spikes, params, rng.standard_normal((B, sizes[-1]))
+
+
+@pytest.mark.parametrize("detach_reset", [False, True])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fused_backward_equals_composed_primitives(detach_reset, seed):
+    spikes, params, w = random_network(seed)
+    (stbp(spikes, params, detach_reset) * Tensor(w)).sum().backward()
+    fused = [p.grad.copy() for p in params]
+    assert any(np.abs(g).sum() > 0 for g in fused)  # the surrogate window was hit
+    for p in params:
+        p.grad = None
+    out = run_composed(spikes, params, detach_reset)
+    np.testing.assert_array_equal(out.data, stbp(spikes, params, detach_reset).data)
+    (out * Tensor(w)).sum().backward()
+    for k, (g_fused, p) in enumerate(zip(fused, params)):
+        np.testing.assert_allclose(g_fused, p.grad, atol=1e-10, rtol=0, err_msg=f"param {k}")
+
+
+def test_detaching_the_reset_changes_the_gradient():
+    spikes, params, w = random_network(0)
+    grads = []
+    for detach in (False, True):
+        for p in params:
+            p.grad = None
+        (stbp(spikes, params, detach) * Tensor(w)).sum().backward()
+        grads.append(params[0].grad.copy())
+    assert np.abs(grads[0] - grads[1]).max() > 1e-6
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fused_backward_matches_finite_differences_of_the_ramp_forward(seed):
+    """With o = clip((v - V_th + a)/(2a), 0, 1) the rectangle IS the derivative: finite
+    differences of the ramp forward must equal the fused STBP gradients."""
+    spikes, params, w = random_network(seed)
+    (stbp(spikes, params, ramp=True) * Tensor(w)).sum().backward()
+
+    def value():
+        return float((stbp(spikes, [Tensor(p.data) for p in params], ramp=True).data * w).sum())
+    for k, p in enumerate(params):
+        assert np.abs(p.grad).sum() > 0
+        np.testing.assert_allclose(p.grad, numeric_grad(value, p.data), atol=1e-7, rtol=1e-6,
+                                   err_msg=f"param {k}")
+
+
+def test_population_decoding_fused_equals_composed():
+    actor = SpikingActor(3, 2, hidden=(9,), decoding="population", population=4,
+                         encoding="deterministic", rng=np.random.default_rng(0), dtype=np.float64)
+    for layer in actor.layers:
+        layer.weight.data *= 4.0  # fire enough to exercise the surrogate
+    obs = np.random.default_rng(1).uniform(-1, 1, (5, 3))
+    grads = []
+    for fused in (True, False):
+        for p in actor.parameters():
+            p.grad = None
+        out = actor.run(actor.encode(obs), fused=fused)
+        assert out.shape == (5, 2) and np.all(np.abs(out.data) < 1)
+        (out * Tensor(np.arange(10.0).reshape(5, 2))).sum().backward()
+        grads.append([p.grad.copy() for p in actor.parameters()])
+    assert list(actor.state_dict())[-2:] == ["decoder.weight", "decoder.bias"]
+    for a, b in zip(*grads):
+        np.testing.assert_allclose(a, b, atol=1e-10)
+
+
+def test_bernoulli_rate_matches_probability():
+    obs = np.array([[0.0, 0.3, -0.8, 1.0]])
+    spikes = encode_bernoulli(np.repeat(obs, 20000, axis=0), 5, np.random.default_rng(0))
+    rate = spikes.mean(axis=(0, 1))
+    np.testing.assert_allclose(rate, [0, 0.3, 0, 1.0, 0, 0, 0.8, 0], atol=0.01)
+
+
+def test_deterministic_counts_are_exact_and_spread():
+    obs = np.array([[0.0, 0.2, -0.5, 0.61, 1.0]])
+    for T in (1, 5, 10):
+        spikes = encode_deterministic(obs, T)
+        counts = spikes.sum(axis=0)[0]
+        expected = np.round(np.abs(obs[0]) * T)
+        np.testing.assert_array_equal(counts[:5], np.where(obs[0] > 0, expected, 0))
+        np.testing.assert_array_equal(counts[5:], np.where(obs[0] < 0, expected, 0))
+        assert set(np.unique(spikes)) <= {0.0, 1.0}
+    # half the steps for p = 0.5 at T = 10: every other step
+    np.testing.assert_array_equal(encode_deterministic(np.array([[-0.5]]), 10)[:, 0, 1], [0, 1] * 5)
+
+
+def test_same_seed_same_spikes():
+    obs = np.random.default_rng(3).uniform(-1, 1, (8, 9))
+    a = SpikingActor(9, 2, rng=np.random.default_rng(7)).encode(obs)
+    b = SpikingActor(9, 2, rng=np.random.default_rng(7)).encode(obs)
+    c = SpikingActor(9, 2, rng=np.random.default_rng(8)).encode(obs)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_rate_actions_take_only_T_plus_1_levels():
+    actor = SpikingActor(4, 3, hidden=(32,), timesteps=5, rng=np.random.default_rng(0))
+    for layer in actor.layers:
+        layer.weight.data *= 3.0
+    actions = actor(np.random.default_rng(1).uniform(-1, 1, (500, 4))).data
+    levels = 2 * np.arange(6) / 5 - 1
+    assert np.all(np.isin(np.round(actions, 6), np.round(levels, 6).astype(np.float32)))
+    assert len(np.unique(actions)) > 2
+
+
+def test_shapes_dtypes_and_recorded_spikes():
+    actor = SpikingActor(9, 2, rng=np.random.default_rng(0))
+    spikes = actor.encode(np.zeros((6, 9), np.float32))
+    assert spikes.shape == (5, 6, 18) and spikes.dtype == np.float32
+    out = actor.run(spikes)
+    assert out.shape == (6, 2) and out.dtype == np.float32
+    out.sum().backward()
+    assert all(p.grad.dtype == np.float32 for p in actor.parameters())
+    assert [c.shape for c in actor.spike_counts()] == [(6, 18), (6, 256), (6, 256), (6, 2)]
+    names = list(actor.state_dict())
+    assert names == ["layers.0.weight", "layers.0.bias", "layers.1.weight", "layers.1.bias",
+                     "layers.2.weight", "layers.2.bias"]
+    assert actor.state_dict()["layers.0.weight"].shape == (18, 256)
+    assert [p.shape for p in actor.parameters()] == [t.shape for t in actor.state_dict().values()]
+
+
+def test_bad_input_and_state_dicts_refused():
+    actor = SpikingActor(9, 2, hidden=(16,))
+    with pytest.raises(ValueError, match=r"obs must have shape \[B, 9\]"):
+        actor.encode(np.zeros((3, 8)))
+    with pytest.raises(ValueError, match="spikes must have shape"):
+        actor.run(np.zeros((4, 3, 18)))
+    with pytest.raises(ValueError, match="unknown encoding 'poisson'"):
+        SpikingActor(9, 2, encoding="poisson")
+    with pytest.raises(ValueError, match="unknown decoding"):
+        SpikingActor(9, 2, decoding="latency")
+    good = {k: v.data.copy() for k, v in actor.state_dict().items()}
+    with pytest.raises(ValueError, match=r"layers.1.weight: expected \(16, 2\), got \(16, 3\)"):
+        actor.load_state_dict({**good, "layers.1.weight": np.zeros((16, 3))})
+    with pytest.raises(ValueError, match=r"missing keys \['layers.0.bias'\]"):
+        actor.load_state_dict({k: v for k, v in good.items() if k != "layers.0.bias"})
+    other = SpikingActor(9, 2, hidden=(16,))
+    other.load_state_dict(good)
+    np.testing.assert_array_equal(other.run(np.ones((5, 2, 18))).data, actor.run(np.ones((5, 2, 18))).data)
