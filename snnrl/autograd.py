@@ -189,11 +189,14 @@ def matmul(a, b):
     out2 = a2 @ b2
     out = np.matmul(a.data, b.data)
 
-    def vjp(g):
+    def vjp(g):  # each side only if it is wanted: a critic's input needs no gradient
         g2 = g.reshape(out2.shape)
-        ga = unbroadcast(g2 @ np.swapaxes(b2, -1, -2), a2.shape)
-        gb = unbroadcast(np.swapaxes(a2, -1, -2) @ g2, b2.shape)
-        return ga.reshape(a.shape), gb.reshape(b.shape)
+        ga = gb = None
+        if a.requires_grad:
+            ga = unbroadcast(g2 @ np.swapaxes(b2, -1, -2), a2.shape).reshape(a.shape)
+        if b.requires_grad:
+            gb = unbroadcast(np.swapaxes(a2, -1, -2) @ g2, b2.shape).reshape(b.shape)
+        return ga, gb
     return op(out, (a, b), vjp)
 
 
@@ -256,9 +259,15 @@ def reshape(a, shape):
 
 
 def getitem(a, index):
+    parts = index if isinstance(index, tuple) else (index,)
+    basic = all(isinstance(i, (slice, int, type(None), type(Ellipsis))) for i in parts)
+
     def vjp(g):
         grad = np.zeros_like(a.data)
-        np.add.at(grad, index, g)  # add.at: repeated indices accumulate
+        if basic:
+            grad[index] = g            # a basic slice selects every element at most once
+        else:
+            np.add.at(grad, index, g)  # fancy indices may repeat: add.at accumulates
         return (grad,)
     return op(a.data[index], (a,), vjp)
 

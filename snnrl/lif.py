@@ -22,7 +22,7 @@ builds the same network from autograd primitives; the tests check one against th
 
 import numpy as np
 
-from snnrl.autograd import Tensor, op
+from snnrl.autograd import Tensor, concat, op
 from snnrl.nets import Linear, load_named, named_parameters
 
 CURRENT_DECAY = 0.5      # alpha: c_t = alpha c_{t-1} + I_t            (Tang et al. 2020)
@@ -92,7 +92,7 @@ def surrogate(voltage):
     return window.astype(voltage.dtype) * SURROGATE_SCALE
 
 
-def lif_backward(grad_spikes, voltage, spikes, detach_reset=False):
+def lif_backward(grad_spikes, voltage, spikes, detach_reset=False, grad_voltage=None):
     """STBP through time for one layer: dL/dI_t from g_t = dL/do_t|spatial (from above).
 
     Backwards from t = T, with dL/dv_{T+1} = dL/dc_{T+1} = 0 (Wu et al. 2018, Eq. 6-7),
@@ -104,6 +104,8 @@ def lif_backward(grad_spikes, voltage, spikes, detach_reset=False):
     The first line folds into the second: dL/dv_t = g_t h_t + k_t dL/dv_{t+1}, with
     k_t = beta (1 - o_t - v_t h_t) the total dv_{t+1}/dv_t. `detach_reset=True` treats
     the reset factor (1 - o_t) as a constant (snntorch/norse): k_t = beta (1 - o_t).
+    `grad_voltage` [B, n], if given, is a direct dL/dv_t added at every step (a loss on
+    the mean voltage, see stbp()).
     """
     grad_current = np.empty_like(grad_spikes)
     dv = np.zeros_like(grad_spikes[0])   # dL/dv_{t+1}
@@ -122,15 +124,20 @@ def lif_backward(grad_spikes, voltage, spikes, detach_reset=False):
         np.multiply(grad_spikes[t], h, out=gh)
         dv *= k
         dv += gh                                      # dL/dv_t = g_t h_t + k_t dL/dv_{t+1}
+        if grad_voltage is not None:
+            dv += grad_voltage                        #          + dL/dv_t|direct
         dc *= CURRENT_DECAY
         dc += dv                                      # dL/dc_t = dL/dv_t + alpha dL/dc_{t+1}
         grad_current[t] = dc                          # dL/dI_t = dL/dc_t
     return grad_current
 
 
-def stbp(spikes, params, detach_reset=False, ramp=False, record=None):
+def stbp(spikes, params, detach_reset=False, ramp=False, record=None, with_voltage=False):
     """Fused op: the firing rate [B, n_out] of the last layer, count / T, for input spikes
     [T, B, n_in] through the LIF layers with parameters [W_0, b_0, W_1, b_1, ...].
+    `with_voltage=True` appends the last layer's mean voltage over T minus V_th, so
+    [B, 2 n_out]: the "pre-activation" whose saturation (a silent or always-firing output
+    neuron, out of the surrogate window) stops the gradient, as a tanh's does.
 
     Forward layer by layer (each layer's input for all T steps is one matmul); the vjp
     runs lif_backward() top-down, with the spatial gradient dL/do^{l-1} = dL/dI W^T and
@@ -150,21 +157,26 @@ def stbp(spikes, params, detach_reset=False, ramp=False, record=None):
         x = o
     if record is not None:
         record[:] = [spikes] + outputs
-    rate = x.sum(axis=0) * (1.0 / T)
+    out = x.sum(axis=0) * (1.0 / T)                          # rate = count / T
+    n_out = out.shape[1]
+    if with_voltage:
+        out = np.concatenate([out, voltages[-1].mean(axis=0) - V_TH], axis=1)
 
     def vjp(g):
         grads = [None] * len(params)
-        grad_spikes = np.broadcast_to(g * (1.0 / T), x.shape)   # d rate / d o_t = 1/T
+        grad_spikes = np.broadcast_to(g[:, :n_out] * (1.0 / T), x.shape)   # d rate / d o_t = 1/T
+        grad_voltage = g[:, n_out:] * (1.0 / T) if with_voltage else None  # d mean v / d v_t
         for l in reversed(range(len(voltages))):
             W = params[2 * l].data
-            grad_current = lif_backward(grad_spikes, voltages[l], outputs[l], detach_reset)
+            grad_current = lif_backward(grad_spikes, voltages[l], outputs[l], detach_reset,
+                                        grad_voltage if l == len(voltages) - 1 else None)
             flat = grad_current.reshape(T * B, -1)
             grads[2 * l] = inputs[l].reshape(T * B, -1).T @ flat     # dL/dW = sum_t o_t^T dL/dI_t
             grads[2 * l + 1] = flat.sum(axis=0)                      # dL/db = sum_t dL/dI_t
             if l > 0:
                 grad_spikes = (flat @ W.T).reshape(inputs[l].shape)  # dL/do^{l-1}_t, spatial
         return grads
-    return op(rate, params, vjp)
+    return op(out, params, vjp)
 
 
 def spike(v, ramp=False):
@@ -176,23 +188,26 @@ def spike(v, ramp=False):
     return op(out, (v,), lambda g: (g * surrogate(v.data),))
 
 
-def run_composed(spikes, params, detach_reset=False, ramp=False):
+def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=False):
     """The same network as stbp(), step by step from autograd primitives (slow; a reference)."""
     x_t = [Tensor(s) for s in spikes]
+    T = len(x_t)
     for W, b in zip(params[0::2], params[1::2]):
         c = v = o = Tensor(np.zeros((spikes.shape[1], W.shape[1]), W.dtype))
-        out_t = []
+        out_t, v_sum = [], 0.0
         for x in x_t:
             c = c * CURRENT_DECAY + x @ W + b                   # c_t = 0.5 c_{t-1} + x_t W + b
             not_fired = 1 - (Tensor(o.data) if detach_reset else o)
             v = v * VOLTAGE_DECAY * not_fired + c               # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
             o = spike(v, ramp)                                  # o_t = H(v_t - V_th)
             out_t.append(o)
+            v_sum = v + v_sum
         x_t = out_t
     total = x_t[0]
     for o in x_t[1:]:
         total = total + o
-    return total * (1.0 / len(x_t))
+    rate = total * (1.0 / T)
+    return concat([rate, v_sum * (1.0 / T) - V_TH], axis=1) if with_voltage else rate
 
 
 # ---- the actor -------------------------------------------------------------------
@@ -229,6 +244,7 @@ class SpikingActor:
             self.decoder_weight = Tensor(self.rng.uniform(-bound, bound, shape).astype(dtype), True)
             self.decoder_bias = Tensor(self.rng.uniform(-bound, bound, self.act_dim).astype(dtype), True)
         self.last_spikes = []  # each layer's spikes [T, B, n] of the last call, input first
+        self.preactivation = None  # last call: rate, output mean voltage - V_th; population, pre-tanh
 
     def encode(self, obs):
         """Observations [B, obs_dim] in [-1, 1] -> input spikes [T, B, 2 obs_dim]."""
@@ -246,14 +262,20 @@ class SpikingActor:
         if spikes.ndim != 3 or (spikes.shape[0], spikes.shape[2]) != expected:
             raise ValueError(f"spikes must have shape [{expected[0]}, B, {expected[1]}], got {spikes.shape}")
         params = [p for layer in self.layers for p in layer.parameters()]
+        rate_only = self.decoding == "population"
         if fused:
-            rate = stbp(spikes, params, self.detach_reset, record=self.last_spikes)
+            out = stbp(spikes, params, self.detach_reset, record=self.last_spikes, with_voltage=not rate_only)
         else:
-            rate = run_composed(spikes, params, self.detach_reset)
+            out = run_composed(spikes, params, self.detach_reset, with_voltage=not rate_only)
+        n = self.act_dim * self.population
         if self.decoding == "rate":
-            return rate * 2.0 - 1.0                            # action = 2 count/T - 1
-        groups = rate.reshape(-1, self.act_dim, self.population)
-        return ((groups * self.decoder_weight).sum(axis=-1) + self.decoder_bias).tanh()
+            # the output neurons' mean voltage - V_th plays the pre-activation: kept near
+            # the surrogate window by DDPG's preact_penalty, a silent neuron stays trainable
+            self.preactivation = out[:, n:]
+            return out[:, :n] * 2.0 - 1.0                      # action = 2 count/T - 1
+        groups = out.reshape(-1, self.act_dim, self.population)
+        self.preactivation = (groups * self.decoder_weight).sum(axis=-1) + self.decoder_bias
+        return self.preactivation.tanh()                       # PopSAN's readout
 
     def __call__(self, obs):
         return self.run(self.encode(obs))

@@ -178,3 +178,26 @@ def test_bad_input_and_state_dicts_refused():
     other = SpikingActor(9, 2, hidden=(16,))
     other.load_state_dict(good)
     np.testing.assert_array_equal(other.run(np.ones((5, 2, 18))).data, actor.run(np.ones((5, 2, 18))).data)
+
+
+@pytest.mark.parametrize("detach_reset", [False, True])
+def test_mean_voltage_output_fused_equals_composed(detach_reset):
+    spikes, params, w = random_network(3)
+    w = np.concatenate([w, np.random.default_rng(9).standard_normal(w.shape)], axis=1)
+    (stbp(spikes, params, detach_reset, with_voltage=True) * Tensor(w)).sum().backward()
+    fused = [p.grad.copy() for p in params]
+    for p in params:
+        p.grad = None
+    out = run_composed(spikes, params, detach_reset, with_voltage=True)
+    np.testing.assert_allclose(out.data, stbp(spikes, params, detach_reset, with_voltage=True).data, atol=1e-12)
+    (out * Tensor(w)).sum().backward()
+    for k, (g_fused, p) in enumerate(zip(fused, params)):
+        np.testing.assert_allclose(g_fused, p.grad, atol=1e-10, rtol=0, err_msg=f"param {k}")
+
+
+def test_rate_actor_preactivation_is_output_mean_voltage():
+    actor = SpikingActor(1, 1, hidden=(), timesteps=5, encoding="deterministic", dtype=np.float64)
+    actor.load_state_dict({"layers.0.weight": np.array([[0.4], [0.0]]), "layers.0.bias": np.zeros(1)})
+    actor(np.array([[1.0]]))
+    # voltages 0.4, 0.9, 0.7, 0.75, 0.775 (the golden trace above)
+    np.testing.assert_allclose(actor.preactivation.data, [[np.mean([0.4, 0.9, 0.7, 0.75, 0.775]) - 0.5]])

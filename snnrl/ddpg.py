@@ -1,0 +1,266 @@
+"""DDPG (Lillicrap et al. 2015) for either actor: the hybrid agent (spiking actor, deep
+critic; Tang et al. 2020, the paper §3) and classical DDPG (deep actor, deep critic).
+
+Only the actor differs; the critic, the replay buffer, the targets and the losses are
+the same. The actor minimises L = -Q(s, mu(s)) (Eq. 1); the critic minimises the
+squared TD error (§3). Four documented options, TD3's stabilisers (Fujimoto et al.
+2018) and a pre-activation penalty, are on by default because plain DDPG did not
+learn reach within the paper's budget (SPEC §6); `DDPGConfig.plain()` switches them off.
+"""
+
+import copy
+import json
+import os
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from snnrl.autograd import Tensor, no_grad
+from snnrl.nets import MLP
+from snnrl.optim import Adam
+
+
+@dataclass
+class DDPGConfig:
+    """Hyperparameters. Departures from Tang et al. 2020 / the paper are marked (*).
+
+    gamma:            discount factor (Tang et al.: 0.99).
+    tau:              soft target update rate (*: Tang et al. 0.01; 0.005 as TD3).
+    actor_lr:         Adam step size of the actor (*: Tang et al. 1e-5, too slow for 20k steps).
+    critic_lr:        Adam step size of the critic (*: Tang et al. 1e-4).
+    batch_size:       transitions per update (*: Tang et al. 256; SPEC §5 sizes for 2 cores).
+    buffer_size:      replay capacity in transitions (Tang et al.: 1e5).
+    critic_hidden:    critic MLP widths, ReLU (*: Tang et al. 512-512-512).
+    warmup_steps:     uniformly random actions before the first update.
+    noise_start:      std of the Gaussian exploration noise added to actions at step 0 (*).
+    noise_end:        ... decayed linearly to this value at `noise_decay_steps` (*).
+    noise_decay_steps: length of that linear decay, in environment steps.
+    twin_critics:     two critics, the target is the smaller estimate (TD3) (*).
+    target_noise:     std of clipped noise on the target action (TD3 smoothing); 0 = off (*).
+    target_noise_clip: the clip of that noise.
+    policy_delay:     actor and targets update every this many critic updates (TD3) (*).
+    preact_penalty:   weight of mean(z^2) on the actor's pre-tanh z (keeps tanh unsaturated) (*).
+    updates_per_step: gradient updates per environment step after warm-up.
+    """
+
+    gamma: float = 0.99
+    tau: float = 0.005
+    actor_lr: float = 1e-4
+    critic_lr: float = 3e-4
+    batch_size: int = 128
+    buffer_size: int = 100_000
+    critic_hidden: tuple = (256, 256)
+    warmup_steps: int = 1000
+    noise_start: float = 0.5
+    noise_end: float = 0.1
+    noise_decay_steps: int = 20_000
+    twin_critics: bool = True
+    target_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    policy_delay: int = 2
+    preact_penalty: float = 0.2
+    updates_per_step: int = 1
+
+    @classmethod
+    def plain(cls, **overrides):
+        """Lillicrap et al.'s DDPG: one critic, no target smoothing, no delay, no penalty."""
+        settings = dict(twin_critics=False, target_noise=0.0, policy_delay=1, preact_penalty=0.0)
+        return cls(**{**settings, **overrides})
+
+    def to_dict(self):
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d):
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown DDPGConfig fields {unknown}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+class ReplayBuffer:
+    """A preallocated float32 ring of transitions (Spinning Up's layout)."""
+
+    def __init__(self, obs_dim, act_dim, capacity):
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.act = np.zeros((capacity, act_dim), np.float32)
+        self.rew = np.zeros(capacity, np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.capacity, self.index, self.size = int(capacity), 0, 0
+
+    def add(self, obs, act, rew, next_obs, terminated):
+        i = self.index
+        self.obs[i], self.act[i], self.rew[i] = obs, act, rew
+        self.next_obs[i], self.terminated[i] = next_obs, terminated
+        self.index = (i + 1) % self.capacity   # overwrite the oldest once full
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size, rng):
+        idx = rng.integers(0, self.size, batch_size)
+        return self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx], self.terminated[idx]
+
+    def __len__(self):
+        return self.size
+
+
+def soft_update(target, source, tau):
+    """theta' <- tau theta + (1 - tau) theta' (Lillicrap et al. 2015, Algorithm 1)."""
+    for t, s in zip(target.parameters(), source.parameters()):
+        t.data *= 1.0 - tau
+        t.data += tau * s.data
+
+
+def _set_requires_grad(params, flag):
+    for p in params:
+        p.requires_grad = flag
+
+
+class DDPG:
+    """The agent. `actor`: anything with __call__(obs) -> Tensor in [-1, 1], parameters(),
+    state_dict(), load_state_dict() and an optional `preactivation` Tensor of the last call."""
+
+    def __init__(self, actor, obs_dim, act_dim, config=None, rng=None):
+        self.config = config or DDPGConfig()
+        self.rng = np.random.default_rng() if rng is None else rng
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        cfg = self.config
+        self.actor = actor
+        sizes = (self.obs_dim + self.act_dim,) + tuple(cfg.critic_hidden) + (1,)
+        self.critics = [MLP(sizes, "relu", rng=self.rng) for _ in range(2 if cfg.twin_critics else 1)]
+        self.target_actor = copy.deepcopy(actor)
+        self.target_critics = copy.deepcopy(self.critics)
+        self.actor_opt = Adam(actor.parameters(), lr=cfg.actor_lr)
+        self.critic_opts = [Adam(c.parameters(), lr=cfg.critic_lr) for c in self.critics]
+        self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size)
+        self.steps, self.updates = 0, 0
+
+    # ---- acting ------------------------------------------------------------------
+    def noise_std(self):
+        """Exploration std: linear from noise_start to noise_end over noise_decay_steps."""
+        cfg = self.config
+        frac = min(1.0, self.steps / max(1, cfg.noise_decay_steps))
+        return cfg.noise_start + frac * (cfg.noise_end - cfg.noise_start)
+
+    def act(self, obs, explore=False):
+        """One action for one observation; `explore` adds Gaussian noise N(0, noise_std^2)
+        (Gaussian rather than Lillicrap's OU, as TD3 and Spinning Up; OU was no better
+        in SPEC §6's measurements). Evaluation is noise-free."""
+        obs = np.asarray(obs, np.float32)
+        if obs.shape != (self.obs_dim,):
+            raise ValueError(f"obs must have shape ({self.obs_dim},), got {obs.shape}")
+        if explore and self.steps < self.config.warmup_steps:
+            return self.rng.uniform(-1, 1, self.act_dim).astype(np.float32)
+        with no_grad():
+            action = self.actor(obs[None]).data[0]
+        if explore:
+            action = action + self.rng.normal(0.0, self.noise_std(), self.act_dim)
+        return np.clip(action, -1, 1).astype(np.float32)
+
+    # ---- learning ----------------------------------------------------------------
+    def observe(self, obs, act, rew, next_obs, terminated):
+        """Store a transition; after warm-up run `updates_per_step` updates. Returns losses."""
+        self.buffer.add(obs, act, rew, next_obs, terminated)
+        self.steps += 1
+        losses = {}
+        if self.steps >= self.config.warmup_steps and len(self.buffer) >= self.config.batch_size:
+            for _ in range(self.config.updates_per_step):
+                losses = self.update(*self.buffer.sample(self.config.batch_size, self.rng))
+        return losses
+
+    def update(self, obs, act, rew, next_obs, terminated):
+        """One critic step (and, every policy_delay, one actor step and target update)."""
+        cfg = self.config
+        with no_grad():
+            next_act = self.target_actor(next_obs).data
+            if cfg.target_noise > 0:   # TD3 target policy smoothing
+                eps = self.rng.normal(0.0, cfg.target_noise, next_act.shape)
+                next_act = np.clip(next_act + np.clip(eps, -cfg.target_noise_clip, cfg.target_noise_clip), -1, 1)
+            next_act = next_act.astype(np.float32)
+            next_q = np.min([c(next_obs, next_act).data[:, 0] for c in self.target_critics], axis=0)
+        # y = r + gamma (1 - terminated) Q'(s', mu'(s')): bootstrap unless the episode really
+        # ended; a time-limit truncation is stored as terminated = 0 and does bootstrap.
+        target = Tensor((rew + cfg.gamma * (1.0 - terminated) * next_q)[:, None].astype(np.float32))
+        losses = {}
+        for k, (critic, opt) in enumerate(zip(self.critics, self.critic_opts)):
+            opt.zero_grad()
+            loss = ((critic(obs, act) - target) ** 2).mean()    # squared TD error (§3)
+            loss.backward()
+            opt.step()
+            losses[f"critic{k}"] = float(loss.data)
+        self.updates += 1
+        if self.updates % cfg.policy_delay == 0:
+            losses["actor"] = self._actor_step(obs)
+            soft_update(self.target_actor, self.actor, cfg.tau)
+            for target_critic, critic in zip(self.target_critics, self.critics):
+                soft_update(target_critic, critic, cfg.tau)
+        return losses
+
+    def _actor_step(self, obs):
+        cfg = self.config
+        critic_params = self.critics[0].parameters()
+        _set_requires_grad(critic_params, False)   # the critic is a constant here
+        try:
+            self.actor_opt.zero_grad()
+            loss = -self.critics[0](obs, self.actor(obs)).mean()   # L = -Q (Eq. 1)
+            z = getattr(self.actor, "preactivation", None)
+            if cfg.preact_penalty > 0 and z is not None:
+                loss = loss + cfg.preact_penalty * (z * z).mean()
+            loss.backward()
+            self.actor_opt.step()
+        finally:
+            _set_requires_grad(critic_params, True)
+        return float(loss.data)
+
+    # ---- checkpoints -------------------------------------------------------------
+    def networks(self):
+        nets = {"actor": self.actor, "target_actor": self.target_actor}
+        for k, (c, t) in enumerate(zip(self.critics, self.target_critics)):
+            nets[f"critic{k}"], nets[f"target_critic{k}"] = c, t
+        return nets
+
+    def save(self, path, meta=None):
+        """Write the networks and `meta` (e.g. task, agent, episode) to an .npz, atomically."""
+        arrays = {f"{name}/{key}": t.data for name, net in self.networks().items()
+                  for key, t in net.state_dict().items()}
+        header = {"config": self.config.to_dict(), "obs_dim": self.obs_dim,
+                  "act_dim": self.act_dim, "meta": meta or {}}
+        arrays["header"] = np.array(json.dumps(header))
+        save_npz_atomic(path, arrays)
+
+    def load(self, path, expect_meta=None):
+        """Load networks from `save()`; refuse a checkpoint of other sizes or other `meta`."""
+        header, arrays = read_checkpoint(path)
+        if (header["obs_dim"], header["act_dim"]) != (self.obs_dim, self.act_dim):
+            raise ValueError(f"checkpoint {path} is for obs_dim={header['obs_dim']}, act_dim="
+                             f"{header['act_dim']}; this agent has {self.obs_dim}, {self.act_dim}")
+        for key, value in (expect_meta or {}).items():
+            if header["meta"].get(key) != value:
+                raise ValueError(f"checkpoint {path} has {key}={header['meta'].get(key)!r}, expected {value!r}")
+        for name, net in self.networks().items():
+            prefix = name + "/"
+            state = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+            try:
+                net.load_state_dict(state)
+            except ValueError as err:
+                raise ValueError(f"checkpoint {path}, {name}: {err}") from None
+        return header["meta"]
+
+
+def save_npz_atomic(path, arrays):
+    """np.savez to a temporary file beside `path`, then rename: never a half-written file."""
+    path = os.fspath(path)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+    os.replace(tmp, path)
+
+
+def read_checkpoint(path):
+    """(header dict, {name: array}) of a checkpoint written by DDPG.save()."""
+    with np.load(path, allow_pickle=False) as data:
+        if "header" not in data:
+            raise ValueError(f"{path} is not an snnrl checkpoint (no header)")
+        arrays = {k: data[k] for k in data.files if k != "header"}
+        return json.loads(str(data["header"])), arrays

@@ -1,0 +1,188 @@
+import numpy as np
+import pytest
+
+from snnrl.autograd import Tensor
+from snnrl.ddpg import DDPG, DDPGConfig, ReplayBuffer, soft_update
+from snnrl.lif import SpikingActor
+from snnrl.nets import MLP
+
+
+class Point:
+    """A tiny 1-D task: move a point onto a target 0.5-0.8 away. obs = clip(4 (target - pos)),
+    pos += 0.1 a; success |target - pos| < 0.05 ends the episode; 15 steps at most."""
+
+    def __init__(self, rng):
+        self.rng = rng
+
+    def obs(self):
+        return np.clip(np.array([4 * (self.target - self.pos)], np.float32), -1, 1)
+
+    def reset(self):
+        self.pos = self.rng.uniform(-0.8, 0.8)
+        away = self.rng.uniform(0.5, 0.8)
+        self.target = self.pos + away if self.pos < 0 else self.pos - away
+        self.t = 0
+        return self.obs()
+
+    def step(self, action):
+        before = abs(self.target - self.pos)
+        self.pos = float(np.clip(self.pos + 0.1 * action[0], -1, 1))
+        self.t += 1
+        after = abs(self.target - self.pos)
+        success = after < 0.05
+        return self.obs(), 10 * (before - after) + 5.0 * success, success, self.t >= 15
+
+
+def small_agent(kind, seed, **overrides):
+    rng = np.random.default_rng(seed)
+    if kind == "ddpg":
+        actor = MLP((1, 32, 32, 1), "relu", "tanh", rng=rng)
+    else:
+        actor = SpikingActor(1, 1, hidden=(32, 32), rng=rng)
+    settings = dict(critic_hidden=(32, 32), batch_size=32, warmup_steps=200, noise_decay_steps=1500,
+                    actor_lr=3e-4, critic_lr=1e-3, tau=0.02)
+    config = DDPGConfig(**{**settings, **overrides})
+    return DDPG(actor, 1, 1, config, rng)
+
+
+def train_point(agent, episodes):
+    env = Point(agent.rng)
+    for _ in range(episodes):
+        obs = env.reset()
+        while True:
+            action = agent.act(obs, explore=True)
+            next_obs, reward, terminated, truncated = env.step(action)
+            agent.observe(obs, action, reward, next_obs, terminated)
+            obs = next_obs
+            if terminated or truncated:
+                break
+    return env
+
+
+def success_rate(agent, env, trials=50):
+    wins = 0
+    for _ in range(trials):
+        obs = env.reset()
+        while True:
+            obs, _, terminated, truncated = env.step(agent.act(obs))
+            if terminated or truncated:
+                break
+        wins += terminated
+    return wins / trials
+
+
+@pytest.mark.parametrize("kind", ["ddpg", "hybrid"])
+def test_both_agents_learn_the_point_task(kind):
+    """Targets lie on either side; a policy that ignores the observation (an untrained one
+    pushing one way) reaches at most those on one side, about half."""
+    agent = small_agent(kind, seed=0)
+    env = train_point(agent, episodes=100)
+    assert success_rate(agent, env) >= 0.9
+
+
+def test_replay_buffer_wraps_and_samples():
+    buf = ReplayBuffer(2, 1, capacity=5)
+    for i in range(7):
+        buf.add([i, i], [i], float(i), [i + 1, i + 1], i == 6)
+    assert len(buf) == 5 and buf.index == 2
+    np.testing.assert_array_equal(buf.rew, [5, 6, 2, 3, 4])  # 0 and 1 overwritten
+    np.testing.assert_array_equal(buf.terminated, [0, 1, 0, 0, 0])
+    obs, act, rew, next_obs, term = buf.sample(1000, np.random.default_rng(0))
+    assert obs.dtype == np.float32 and obs.shape == (1000, 2) and act.shape == (1000, 1)
+    assert set(rew) == {2.0, 3.0, 4.0, 5.0, 6.0}
+    np.testing.assert_array_equal(next_obs[:, 0], obs[:, 0] + 1)  # rows stay together
+    np.testing.assert_array_equal(act[:, 0], rew)
+
+
+def test_soft_update_formula():
+    rng = np.random.default_rng(0)
+    target, source = MLP((2, 3, 1), rng=rng), MLP((2, 3, 1), rng=rng)
+    before = [p.data.copy() for p in target.parameters()]
+    soft_update(target, source, tau=0.1)
+    for t, b, s in zip(target.parameters(), before, source.parameters()):
+        np.testing.assert_allclose(t.data, 0.1 * s.data + 0.9 * b, rtol=1e-6)
+
+
+class ConstantActor:
+    """An actor whose action is a fixed parameter, to read off the critic's target."""
+
+    def __init__(self):
+        self.layers = [MLP((1, 1), rng=np.random.default_rng(0)).layers[0]]
+        self.preactivation = None
+
+    def __call__(self, obs):
+        return Tensor(np.zeros((len(obs), 1), np.float32)) * self.layers[0].weight
+
+    def parameters(self):
+        return self.layers[0].parameters()
+
+    def state_dict(self):
+        return {"w": self.layers[0].weight}
+
+
+def td_target_of(terminated):
+    """The critic's regression target y for one transition, read from the loss gradient."""
+    agent = DDPG(ConstantActor(), 1, 1, DDPGConfig.plain(critic_lr=0.0, actor_lr=0.0), np.random.default_rng(0))
+    obs, act = np.zeros((1, 1), np.float32), np.zeros((1, 1), np.float32)
+    q_next = float(agent.target_critics[0](np.ones((1, 1), np.float32), act).data[0, 0])
+    q = float(agent.critics[0](obs, act).data[0, 0])
+    losses = agent.update(obs, act, np.array([1.0], np.float32), np.ones((1, 1), np.float32),
+                          np.array([terminated], np.float32))
+    return q, q_next, losses["critic0"]
+
+
+def test_no_bootstrap_through_a_terminal_transition():
+    q, q_next, loss = td_target_of(terminated=1.0)
+    np.testing.assert_allclose(loss, (q - 1.0) ** 2, rtol=1e-5)               # y = r
+    q, q_next, loss = td_target_of(terminated=0.0)
+    np.testing.assert_allclose(loss, (q - (1.0 + 0.99 * q_next)) ** 2, rtol=1e-5)  # y = r + gamma Q'
+
+
+@pytest.mark.parametrize("kind", ["ddpg", "hybrid"])
+def test_checkpoint_round_trip_and_refusals(kind, tmp_path):
+    agent = small_agent(kind, seed=1, warmup_steps=50)
+    train_point(agent, episodes=5)
+    path = tmp_path / "agent.npz"
+    agent.save(path, meta={"task": "point", "agent": kind})
+    assert not list(tmp_path.glob("*.tmp"))
+    fresh = small_agent(kind, seed=2)
+    assert fresh.load(path, expect_meta={"task": "point"}) == {"task": "point", "agent": kind}
+    obs = np.linspace(-1, 1, 7, dtype=np.float32)[:, None]
+    if kind == "hybrid":
+        agent.actor.encoding = fresh.actor.encoding = "deterministic"
+    np.testing.assert_array_equal(agent.actor(obs).data, fresh.actor(obs).data)
+    with pytest.raises(ValueError, match="task='point', expected 'reach'"):
+        fresh.load(path, expect_meta={"task": "reach"})
+    wider = DDPG(MLP((1, 16, 1), "relu", "tanh"), 1, 1, DDPGConfig(critic_hidden=(32, 32)))
+    with pytest.raises(ValueError, match=r"actor: state dict does not fit: .*layers.0.weight: expected \(1, 16\), got \(\d, 32\)"):
+        wider.load(path)
+    other_dims = DDPG(MLP((3, 1), "relu", "tanh"), 3, 1)
+    with pytest.raises(ValueError, match="obs_dim=1, act_dim=1; this agent has 3, 1"):
+        other_dims.load(path)
+
+
+@pytest.mark.parametrize("kind", ["ddpg", "hybrid"])
+def test_same_seed_same_training_bit_for_bit(kind):
+    a, b = small_agent(kind, seed=3, warmup_steps=50), small_agent(kind, seed=3, warmup_steps=50)
+    train_point(a, episodes=8)
+    train_point(b, episodes=8)
+    assert a.updates > 50
+    for p, q in zip(a.actor.parameters() + a.critics[1].parameters(),
+                    b.actor.parameters() + b.critics[1].parameters()):
+        np.testing.assert_array_equal(p.data, q.data)
+
+
+def test_act_refuses_wrong_shapes_and_clips():
+    agent = small_agent("ddpg", seed=0)
+    with pytest.raises(ValueError, match=r"obs must have shape \(1,\)"):
+        agent.act(np.zeros(3))
+    action = agent.act(np.zeros(1), explore=True)
+    assert action.dtype == np.float32 and np.all(np.abs(action) <= 1)
+
+
+def test_plain_config_switches_the_stabilisers_off():
+    cfg = DDPGConfig.plain()
+    assert (cfg.twin_critics, cfg.target_noise, cfg.policy_delay, cfg.preact_penalty) == (False, 0.0, 1, 0.0)
+    assert DDPGConfig.from_dict(DDPGConfig().to_dict()) == DDPGConfig()
+    with pytest.raises(ValueError, match="unknown DDPGConfig fields"):
+        DDPGConfig.from_dict({"gama": 0.9})
