@@ -1,0 +1,568 @@
+"""The three tasks of the paper as Gymnasium-style environments (SPEC §4), without
+importing gymnasium: reach (paper §3.1), transfer (§3.2) and end_to_end (§5.3).
+
+    env = make_env("reach", seed=0)
+    obs, info = env.reset(seed=0, options={"start": (x, y), "box": (x, y, yaw)})
+    obs, reward, terminated, truncated, info = env.step(action)
+
+Geometry: g is the grasp point (midpoint of the fingertips l, r), b the box centre,
+G the goal (for the grasp point in transfer, for the box in end_to_end). Actions are
+in [-1, 1]: a_1, a_2 are joint velocities (fractions of 0.5 m/s); in end_to_end a_g
+sets the fingers' half-opening to (a_g + 1) / 2 * 42.5 mm. Observations are float32
+in [-1, 1]. Distances pass through a log compression that keeps millimetres visible
+near the grasp pose and still tells 10 cm from 50 cm:
+
+    dist(d) = min(1, ln(1 + d / 3 mm) / ln(1 + 1 m / 3 mm))
+            = 0.049 at 1 mm, 0.17 at 5 mm, 0.25 at 1 cm, 0.49 at 5 cm, 0.61 at 10 cm,
+              0.88 at 50 cm
+    pos_x(x) = x / 0.45,  pos_y(y) = (y - 0.35) / 0.35,  vel(v) = v / 0.5 m/s,
+    angle(dy, dx) = atan2(dy, dx) / pi                        (SPEC §2.7), all clipped
+
+| task       | obs | value (paper)            | normalisation                           |
+|------------|-----|--------------------------|-----------------------------------------|
+| reach      | 0   | D_x = abs(b_x - g_x)     | dist                                    |
+| (Eq. 3)    | 1   | Dir_x = sign(b_x - g_x)  | -1, 0, +1 (SPEC §2.7)                   |
+|            | 2   | D_y = abs(b_y - g_y)     | dist                                    |
+|            | 3   | Dir_y = sign(b_y - g_y)  | -1, 0, +1                               |
+|            | 4   | c (Eq. 2)                | tanh(2c / abs(l - r) / 5 mm): the box   |
+|            |     |                          | centre's distance from the fingertip    |
+|            |     |                          | line, in units of the collinear band    |
+|            | 5,6 | u_x, u_y (gripper)       | vel                                     |
+|            | 7,8 | b_x, b_y                 | pos_x, pos_y                            |
+| transfer   | 0   | D = abs(G - g)           | dist                                    |
+| (Eq. 4)    | 1   | Dir, g -> G              | angle                                   |
+|            | 2,3 | u_x, u_y                 | vel                                     |
+|            | 4,5 | b_x, b_y                 | pos_x, pos_y                            |
+| end_to_end | 0   | R_dis = abs(b - g)       | dist                                    |
+| (Eq. 5)    | 1   | R_dir, g -> b            | angle                                   |
+|            | 2   | B_dis = abs(G - b)       | dist                                    |
+|            | 3   | B_dir, b -> G            | angle                                   |
+|            | 4,5 | p = g                    | pos_x, pos_y                            |
+|            | 6   | u (velocity of joint 2)  | vel                                     |
+
+Rewards (constants in `RewardConfig`; first matching line wins):
+
+reach, Algorithm 1 with SPEC §2.4 (corridor: D_x <= d_th; collinear: SPEC §2.5):
+    corridor and collinear (the grasp pose)    -> R_goal, terminated, event "goal"
+    box knocked (SPEC §2.2)                    -> R_col,  terminated, event "collision"
+    g_y < b_y - 25 mm (past the far edge)      -> R_col,  terminated, event "collision"
+    otherwise  am_x (D_x(t-1) - D_x(t)) + am_y (D_y(t-1) - D_y(t)) + (gamma Phi(t) - Phi(t-1)),
+               Phi = R_goal / 2 in the corridor with g_y > b_y, else 0
+transfer, Algorithm 2 with SPEC §2.3:
+    D(t) <= d_th                               -> R_goal, terminated, event "goal"
+    a finger off the box 2 control steps       -> R_col,  terminated, event "drop"
+    box slipped in the grip (SPEC §2.2)        -> R_col,  terminated, event "collision"
+    otherwise  am (D(t-1) - D(t))
+end_to_end, Eq. 6 in the order written (s_c: both fingers touch the box):
+    B_dis(t) <= d_th and s_c                   -> R_goal, terminated, event "goal"
+    R_dis(t) <= d_th                           -> am (B_dis(t-1) - B_dis(t))
+    box knocked while not held (see below)     -> R_col,  terminated, event "collision"
+    otherwise  am (R_dis(t-1) - R_dis(t))
+    (so, as written, a knock is not checked while the grasp point is within d_th of the
+    box; the fingers hold the set-point g throughout, and Eq. 5 does not observe contact)
+All tasks: after max_episode_steps steps, truncated with event "timeout". In transfer
+the fingers keep squeezing (set-point 0, grip force) for the whole episode.
+
+Knocks (SPEC §2.2, T_h <= T_th): in reach the box moved more than 5 mm or turned more
+than 0.1 rad from its start pose. In transfer the box is already held, so a knock is
+the box slipping by as much relative to the grasp point since the grasp. In
+end_to_end the box moving or turning that far while not held by both fingers, from
+its start pose or from where it was last held (so a box carried and released at a
+new place is not a knock until something moves it again).
+
+Configurations (SPEC §7): `TRAIN_CONFIGS[task]` and `EVAL_CONFIGS[task]` are lists
+of dicts usable as reset options; `jitter(config, rng)` applies the per-trial
+variation of SPEC §2.9. Reach and end_to_end configurations have "start", "box"
+and "goal" (reach ignores the goal; it is where the chained evaluation carries the
+box); transfer starts with the box grasped at the collinear pose, so it has "box"
+and "goal" only. Without options, `reset` samples a configuration with the env's
+generator. Chained evaluation: after a reach success, `env.world.grasp()`, then
+`transfer_env.reset(options={"world": env.world, "goal": goal})` continues in the
+same world (ValueError unless both fingers hold the box).
+"""
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from snnrl import world as W
+
+TASKS = ("reach", "transfer", "end_to_end")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward constants and episode-ending thresholds, all in one place (SPEC §4).
+
+    The paper names these constants but gives no values: the defaults are SPEC §4's
+    and SPEC §2's. Where the rewards depart from the paper's listings: the corridor
+    bonus R_goal / 2 is paid as potential-based shaping (gamma, SPEC §2.4), passing the
+    box's far edge is a collision (far_edge, SPEC §2.4), "c = 0" is a band
+    (collinear_band, SPEC §2.5), and a drop is contact lost for drop_steps (SPEC §2.3).
+    """
+
+    R_goal: float = 30.0
+    """reward on reaching the goal (Algorithms 1, 2, Eq. 6)"""
+    R_col: float = -20.0
+    """reward on a collision, knock or drop (Algorithms 1, 2, Eq. 6)"""
+    am_x: float = 30.0
+    """reach: shaping gain on D_x, per m (Algorithm 1; am_x > am_y: x first)"""
+    am_y: float = 10.0
+    """reach: shaping gain on D_y, per m (Algorithm 1)"""
+    am: float = 15.0
+    """transfer and end_to_end: shaping gain, per m (Algorithm 2, Eq. 6)"""
+    d_th: float = 0.01
+    """distance threshold of the goal and of the reach corridor, m"""
+    gamma: float = 0.99
+    """discount of the potential-based corridor shaping gamma Phi(s') - Phi(s) (SPEC §2.4)"""
+    knock_shift: float = 0.005
+    """box displacement that counts as a knock, m (SPEC §2.2)"""
+    knock_turn: float = 0.1
+    """box rotation that counts as a knock, rad (SPEC §2.2)"""
+    collinear_band: float = 0.005
+    """"c = 0": box centre at most this far from the fingertip line, m (SPEC §2.5)"""
+    far_edge: float = 0.025
+    """reach: the grasp point this far below the box centre ends the episode, m (SPEC §2.4)"""
+    drop_steps: int = 2
+    """transfer: consecutive control steps without both contacts that make a drop (SPEC §2.3)"""
+
+
+MAX_EPISODE_STEPS = {"reach": 200, "transfer": 200, "end_to_end": 400}
+
+
+class Box:
+    """A minimal stand-in for gymnasium.spaces.Box: shape, low, high, dtype."""
+
+    def __init__(self, low, high, shape, dtype=np.float32):
+        self.shape = tuple(shape)
+        self.dtype = np.dtype(dtype)
+        self.low = np.full(self.shape, low, dtype=self.dtype)
+        self.high = np.full(self.shape, high, dtype=self.dtype)
+
+    def contains(self, x):
+        x = np.asarray(x)
+        return x.shape == self.shape and bool(np.all((x >= self.low) & (x <= self.high)))
+
+    def sample(self, rng):
+        return rng.uniform(self.low, self.high).astype(self.dtype)
+
+    def __repr__(self):
+        return f"Box({self.low.min()}, {self.high.max()}, {self.shape}, {self.dtype})"
+
+
+# ---- validation helpers ----------------------------------------------------------------
+
+def _clip(v, lo, hi):
+    return lo if v < lo else hi if v > hi else v
+
+
+def _check_task(task):
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+
+
+def _point(name, value, size, x_range=W.X_RANGE, y_range=W.Y_RANGE):
+    """Validate a reset option: a tuple of size finite floats with x, y on the table."""
+    try:
+        value = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {size} numbers, got {value!r}") from None
+    if len(value) != size or not all(math.isfinite(v) for v in value):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+    x, y = value[:2]
+    if not (x_range[0] <= x <= x_range[1] and y_range[0] <= y <= y_range[1]):
+        raise ValueError(f"{name} {value!r} is off the table: x must be in {x_range}, "
+                         f"y in {y_range}")
+    return value
+
+
+# ---- configurations (SPEC §7, §2.9) --------------------------------------------------
+
+BOX_REGION = ((-0.40, 0.40), (0.05, 0.55))   # where configurations put the box
+GOAL_REGION = ((-0.40, 0.40), (0.05, 0.65))
+START_X = (-0.43, 0.43)                      # room for the ±10 mm start jitter
+START_Y_MAX = 0.68
+START_ABOVE = 0.10          # the grasp point starts at least this far above the box
+GOAL_MIN_DIST = 0.15        # goals at least this far from the box, m
+EVAL_SEED = 20230207        # evaluation environments are sampled once from this seed
+EVAL_SEPARATION = 0.05      # evaluation boxes at least this far from training boxes, m
+
+TRAIN_CONFIGS = {
+    # two starts at opposite table edges, boxes A and B in the lower half (SPEC §7)
+    "reach": [
+        {"start": (-0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
+        {"start": (0.40, 0.65), "box": (-0.15, 0.25, 0.0), "goal": (0.25, 0.45)},
+    ],
+    # four box / goal pairs, crossing the table
+    "transfer": [
+        {"box": (-0.30, 0.15, 0.0), "goal": (0.25, 0.50)},
+        {"box": (0.30, 0.15, 0.0), "goal": (-0.25, 0.50)},
+        {"box": (-0.25, 0.50, 0.0), "goal": (0.30, 0.20)},
+        {"box": (0.25, 0.50, 0.0), "goal": (-0.30, 0.20)},
+    ],
+    "end_to_end": [
+        {"start": (-0.40, 0.65), "box": (-0.15, 0.20, 0.0), "goal": (0.25, 0.45)},
+        {"start": (0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
+        {"start": (-0.40, 0.65), "box": (0.20, 0.35, 0.0), "goal": (-0.20, 0.10)},
+        {"start": (0.40, 0.65), "box": (-0.20, 0.35, 0.0), "goal": (0.20, 0.10)},
+    ],
+}
+
+
+def sample_config(task, rng, **fixed):
+    """A random configuration for task over the reachable workspace; keys in fixed
+    ("start", "box", "goal") are kept. Box yaw is 0: yaw varies through `jitter`."""
+    _check_task(task)
+    (bx0, bx1), (by0, by1) = BOX_REGION
+    box = fixed.get("box") or (_mm(rng.uniform(bx0, bx1)), _mm(rng.uniform(by0, by1)), 0.0)
+    config = {"box": tuple(float(v) for v in box)}
+    if task != "transfer":
+        # the gripper starts above the box with room for the fingers (SPEC §7)
+        y_lo = min(config["box"][1] + START_ABOVE, START_Y_MAX)
+        start = fixed.get("start") or (_mm(rng.uniform(*START_X)), _mm(rng.uniform(y_lo, START_Y_MAX)))
+        config["start"] = tuple(float(v) for v in start)
+    goal = fixed.get("goal")
+    while goal is None:
+        goal = (_mm(rng.uniform(*GOAL_REGION[0])), _mm(rng.uniform(*GOAL_REGION[1])))
+        if math.dist(goal, config["box"][:2]) < GOAL_MIN_DIST:
+            goal = None
+    config["goal"] = tuple(float(v) for v in goal)
+    return {key: config[key] for key in ("start", "box", "goal") if key in config}
+
+
+def _mm(v):
+    """Sampled coordinates are whole millimetres, so configurations print readably."""
+    return round(float(v), 3)
+
+
+def _sample_eval(task, n=10):
+    """n evaluation configurations from EVAL_SEED, disjoint from the training ones."""
+    rng = np.random.default_rng([EVAL_SEED, TASKS.index(task)])
+    train_boxes = [c["box"][:2] for c in TRAIN_CONFIGS[task]]
+    configs = []
+    while len(configs) < n:
+        config = sample_config(task, rng)
+        if min(math.dist(config["box"][:2], b) for b in train_boxes) >= EVAL_SEPARATION:
+            configs.append(config)
+    return configs
+
+
+EVAL_CONFIGS = {task: _sample_eval(task) for task in TASKS}
+
+
+def jitter(config, rng):
+    """Per-trial variation (SPEC §2.9): the gripper start by U(±10 mm) per axis, the box
+    by U(±5 mm) per axis and U(±0.05 rad) in yaw; the goal is kept. Returns a new dict."""
+    out = dict(config)
+    if "start" in config:
+        x, y = config["start"]
+        out["start"] = (_clip(x + rng.uniform(-0.01, 0.01), *W.X_RANGE),
+                        _clip(y + rng.uniform(-0.01, 0.01), *W.Y_RANGE))
+    x, y, yaw = config["box"]
+    out["box"] = (x + rng.uniform(-0.005, 0.005), y + rng.uniform(-0.005, 0.005),
+                  yaw + rng.uniform(-0.05, 0.05))
+    return out
+
+
+# ---- observation helpers ---------------------------------------------------------------
+
+DIST_KNEE = 0.003                                # m, where the log compression bends
+DIST_FULL = 1.0                                  # m, distance mapped to 1
+_LOG_FULL = math.log1p(DIST_FULL / DIST_KNEE)
+POS_X_SCALE = 0.45                               # m
+POS_Y_CENTRE, POS_Y_SCALE = 0.35, 0.35           # m
+
+
+def _dist(d):
+    return min(math.log1p(d / DIST_KNEE) / _LOG_FULL, 1.0)
+
+
+def _vel(v):
+    return _clip(v / W.MAX_SPEED, -1.0, 1.0)
+
+
+def _pos_x(x):
+    return _clip(x / POS_X_SCALE, -1.0, 1.0)
+
+
+def _pos_y(y):
+    return _clip((y - POS_Y_CENTRE) / POS_Y_SCALE, -1.0, 1.0)
+
+
+def _sign(v):
+    return float((v > 0.0) - (v < 0.0))
+
+
+# ---- the environments -------------------------------------------------------------------
+
+class GantryEnv:
+    """Shared machinery of the three tasks: reset, action checks, step bookkeeping,
+    info, rendering. Subclasses define `_setup`, `_measure`, `_reward`, `_observe`."""
+
+    task = None
+    obs_dim = act_dim = 0
+    option_keys = ("start", "box", "goal")
+    option_hint = ""
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / W.CONTROL_DT))}
+    render_mode = "rgb_array"
+
+    def __init__(self, seed=None, rewards=None, max_episode_steps=None):
+        self.rewards = rewards or RewardConfig()
+        self.max_episode_steps = max_episode_steps or MAX_EPISODE_STEPS[self.task]
+        self.observation_space = Box(-1.0, 1.0, (self.obs_dim,))
+        self.action_space = Box(-1.0, 1.0, (self.act_dim,))
+        self._rng = np.random.default_rng(seed)
+        self.world = None
+        self._done = True
+
+    def reset(self, seed=None, options=None):
+        """Start an episode; options may place a configuration exactly (SPEC §4)."""
+        self._done = True             # until the new episode is set up
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        unknown = set(options) - set(self.option_keys)
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)} for {self.task}; "
+                             f"valid: {', '.join(self.option_keys)}{self.option_hint}")
+        self._setup(options)          # builds a new world (SPEC §3: rebuild on reset)
+        self._steps = 0
+        self._done = False
+        self._col = self._collinear()
+        self._m = self._measure()
+        return self._observe(), self._info(None, False)
+
+    def _config(self, options):
+        """Validated configuration: options where given, sampled otherwise."""
+        given = {}
+        if "start" in options:
+            given["start"] = _point("start", options["start"], 2)
+        if "box" in options:
+            given["box"] = _point("box", options["box"], 3)
+        if "goal" in options:
+            given["goal"] = _point("goal", options["goal"], 2)
+        return sample_config(self.task, self._rng, **given)
+
+    def _check_action(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a}")
+        return [_clip(v, -1.0, 1.0) for v in a.tolist()]   # finite actions are clipped
+
+    def step(self, action):
+        if self._done:
+            raise RuntimeError("the episode has ended (or never started): call reset()")
+        a = self._check_action(action)
+        self._act(a)
+        self._steps += 1
+        self._col = self._collinear()
+        prev, self._m = self._m, self._measure()
+        reward, terminated, event = self._reward(prev, self._m)
+        success = event == "goal"
+        truncated = not terminated and self._steps >= self.max_episode_steps
+        if truncated:
+            event = "timeout"         # a time limit: learners must not treat it as terminal
+        self._done = terminated or truncated
+        return self._observe(), float(reward), terminated, truncated, self._info(event, success)
+
+    def _act(self, a):
+        self.world.step(a[0], a[1])
+
+    def _info(self, event, success):
+        w = self.world
+        bx, by, angle = w.box_pose
+        return {"gripper_xy": w.grasp_xy, "box_xy": (bx, by), "box_angle": angle,
+                "goal_xy": self.goal, "opening": w.opening, "contact": w.contact,
+                "collinear": self._col, "success": success, "event": event,
+                "time": self._steps * W.CONTROL_DT}
+
+    def _collinear(self):
+        """SPEC §2.5: 'c = 0' is the box centre within the band of the fingertip line,
+        c <= 1/2 |l - r| band (Eq. 2)."""
+        w = self.world
+        c = W.collinearity(w.left_xy, w.right_xy, w.box_pose)
+        return c <= 0.5 * math.dist(w.left_xy, w.right_xy) * self.rewards.collinear_band
+
+    def draw(self, ax):
+        """Draw the scene and the goal on a matplotlib Axes."""
+        self.world.draw(ax, goal=self.goal)
+
+    def render(self):
+        """RGB uint8 array (H, W, 3) of the scene with the goal."""
+        return self.world.render(goal=self.goal)
+
+    def close(self):
+        pass
+
+
+class ReachEnv(GantryEnv):
+    """Reach the grasp pose over the box (paper §3.1, Eq. 3, Algorithm 1, SPEC §2.4)."""
+
+    task, obs_dim, act_dim = "reach", 9, 2
+
+    def _setup(self, options):
+        config = self._config(options)
+        self.goal = config["goal"]    # not used by reach: where a chained run carries the box
+        self.world = W.World(config["start"], config["box"], opening=W.OPENING_MAX)
+        if self.world.overlaps_box():
+            raise ValueError(f"the gripper at {config['start']} overlaps the box at {config['box']}")
+        self._box_start = self.world.box_pose
+
+    def _measure(self):
+        w, r = self.world, self.rewards
+        (gx, gy), (bx, by, _) = w.grasp_xy, w.box_pose
+        dx, dy = abs(bx - gx), abs(by - gy)
+        corridor = dx <= r.d_th                                # SPEC §2.4: the box fits between the fingers
+        phi = 0.5 * r.R_goal if corridor and gy > by else 0.0  # SPEC §2.4: potential, corridor above the box
+        return dx, dy, corridor, phi
+
+    def _reward(self, prev, cur):
+        r, w = self.rewards, self.world
+        dx0, dy0, _, phi0 = prev
+        dx1, dy1, corridor, phi1 = cur
+        if corridor and self._col:                    # Algorithm 1: D_x <= d_th and c = 0
+            return r.R_goal, True, "goal"
+        if W.moved_beyond(self._box_start, w.box_pose, r.knock_shift, r.knock_turn):
+            return r.R_col, True, "collision"                 # Algorithm 1: T_h <= T_th (SPEC §2.2)
+        if w.grasp_xy[1] < w.box_pose[1] - r.far_edge:
+            return r.R_col, True, "collision"                 # SPEC §2.4: past the box's far edge
+        shaping = r.am_x * (dx0 - dx1) + r.am_y * (dy0 - dy1)  # Algorithm 1, else branch
+        potential = r.gamma * phi1 - phi0                     # SPEC §2.4: gamma Phi(s') - Phi(s)
+        return shaping + potential, False, None
+
+    def _observe(self):
+        w = self.world
+        (gx, gy), (bx, by, _) = w.grasp_xy, w.box_pose
+        dx, dy = self._m[0], self._m[1]
+        # Eq. 2 as a distance: 2c / |l - r| is the box centre's distance from the fingertip line
+        span = math.dist(w.left_xy, w.right_xy)
+        c = W.collinearity(w.left_xy, w.right_xy, w.box_pose)
+        line_dist = 2.0 * c / span if span > 1e-9 else dy
+        vx, vy = w.velocity
+        return np.array([_dist(dx), _sign(bx - gx), _dist(dy), _sign(by - gy),   # Eq. 3
+                         math.tanh(line_dist / self.rewards.collinear_band),
+                         _vel(vx), _vel(vy), _pos_x(bx), _pos_y(by)], dtype=np.float32)
+
+
+class TransferEnv(GantryEnv):
+    """Carry the grasped box to the goal (paper §3.2, Eq. 4, Algorithm 2, SPEC §2.3)."""
+
+    task, obs_dim, act_dim = "transfer", 6, 2
+    option_keys = ("box", "goal", "world")
+    option_hint = " (transfer starts at the collinear pose over the box: no 'start')"
+
+    def _setup(self, options):
+        if "world" in options:        # chained evaluation: adopt a world holding the box
+            world = options["world"]
+            if set(options) - {"world", "goal"} or "goal" not in options:
+                raise ValueError("with 'world', give exactly 'world' and 'goal'")
+            if not isinstance(world, W.World) or not world.holding:
+                raise ValueError("the adopted world must hold the box with both fingers")
+            self.goal = _point("goal", options["goal"], 2)
+            self.world = world
+            world.finger_target = 0.0     # keep squeezing with the grip force
+        else:
+            config = self._config(options)
+            self.goal = config["goal"]
+            # the collinear pose over the box, then the scripted grasp (paper §3.2, SPEC §4)
+            box = config["box"]
+            self.world = W.World(box[:2], box, opening=W.OPENING_MAX)
+            if self.world.overlaps_box():
+                raise ValueError(f"the open gripper overlaps the box at {box}")
+            if not self.world.grasp():
+                raise RuntimeError(f"the scripted grasp failed for the box at {box}")
+        self.world.lost_grip_steps = 0
+        self._grip_ref = self._in_grip()
+
+    def _in_grip(self):
+        """Box pose relative to the grasp point (the gantry does not rotate)."""
+        (gx, gy), (bx, by, angle) = self.world.grasp_xy, self.world.box_pose
+        return bx - gx, by - gy, angle
+
+    def _measure(self):
+        gx, gy = self.world.grasp_xy
+        return math.hypot(self.goal[0] - gx, self.goal[1] - gy)
+
+    def _reward(self, d0, d1):
+        r = self.rewards
+        if d1 <= r.d_th:                                       # Algorithm 2: D(t) <= d_th
+            return r.R_goal, True, "goal"
+        if self.world.lost_grip_steps >= r.drop_steps:         # Algorithm 2: s_c, SPEC §2.3
+            return r.R_col, True, "drop"
+        if W.moved_beyond(self._grip_ref, self._in_grip(), r.knock_shift, r.knock_turn):
+            return r.R_col, True, "collision"                  # Algorithm 2: T_h <= T_th (slip)
+        return r.am * (d0 - d1), False, None                   # Algorithm 2, else branch
+
+    def _observe(self):
+        w = self.world
+        (gx, gy), (bx, by, _) = w.grasp_xy, w.box_pose
+        vx, vy = w.velocity
+        return np.array([_dist(self._m), math.atan2(self.goal[1] - gy, self.goal[0] - gx) / math.pi,
+                         _vel(vx), _vel(vy), _pos_x(bx), _pos_y(by)], dtype=np.float32)  # Eq. 4
+
+
+class EndToEndEnv(GantryEnv):
+    """Reach, grasp and carry in one policy (paper §5.3, Eq. 5, Eq. 6)."""
+
+    task, obs_dim, act_dim = "end_to_end", 7, 3
+
+    def _setup(self, options):
+        config = self._config(options)
+        self.goal = config["goal"]
+        self.world = W.World(config["start"], config["box"], opening=W.OPENING_MAX)
+        if self.world.overlaps_box():
+            raise ValueError(f"the gripper at {config['start']} overlaps the box at {config['box']}")
+        self._box_ref = self.world.box_pose    # knock reference: start pose, then last held pose
+
+    def _act(self, a):
+        self.world.finger_target = 0.5 * (a[2] + 1.0) * W.OPENING_MAX   # g = (a_g + 1) / 2 * 42.5 mm
+        self.world.step(a[0], a[1])
+
+    def _measure(self):
+        w = self.world
+        (gx, gy), (bx, by, _) = w.grasp_xy, w.box_pose
+        if w.holding:
+            self._box_ref = w.box_pose
+        return math.hypot(bx - gx, by - gy), math.hypot(self.goal[0] - bx, self.goal[1] - by)
+
+    def _reward(self, prev, cur):
+        r, w = self.rewards, self.world
+        (r_dis0, b_dis0), (r_dis1, b_dis1) = prev, cur
+        if b_dis1 <= r.d_th and w.holding:                     # Eq. 6, case 1: B_dis <= d_th & s_c
+            return r.R_goal, True, "goal"
+        if r_dis1 <= r.d_th:                                   # Eq. 6, case 2: R_dis <= d_th
+            return r.am * (b_dis0 - b_dis1), False, None
+        if not w.holding and W.moved_beyond(self._box_ref, w.box_pose, r.knock_shift, r.knock_turn):
+            return r.R_col, True, "collision"                  # Eq. 6, case 3: T_h <= T_th
+        return r.am * (r_dis0 - r_dis1), False, None           # Eq. 6, otherwise
+
+    def _observe(self):
+        w = self.world
+        (gx, gy), (bx, by, _) = w.grasp_xy, w.box_pose
+        r_dis, b_dis = self._m
+        return np.array([_dist(r_dis), math.atan2(by - gy, bx - gx) / math.pi,    # Eq. 5
+                         _dist(b_dis), math.atan2(self.goal[1] - by, self.goal[0] - bx) / math.pi,
+                         _pos_x(gx), _pos_y(gy), _vel(w.velocity[1])], dtype=np.float32)
+
+
+ENVS = {"reach": ReachEnv, "transfer": TransferEnv, "end_to_end": EndToEndEnv}
+
+
+def make_env(task, seed=None, **config):
+    """The environment for task ("reach", "transfer", "end_to_end"). config may set any
+    RewardConfig field (e.g. R_goal=50) and max_episode_steps."""
+    _check_task(task)
+    reward_keys = {f.name for f in fields(RewardConfig)}
+    unknown = set(config) - reward_keys - {"max_episode_steps"}
+    if unknown:
+        raise ValueError(f"unknown config {sorted(unknown)}; valid: max_episode_steps, "
+                         f"{', '.join(sorted(reward_keys))}")
+    steps = config.get("max_episode_steps")
+    if steps is not None and (not isinstance(steps, int) or steps < 1):
+        raise ValueError(f"max_episode_steps must be a positive int, got {steps!r}")
+    rewards = replace(RewardConfig(), **{k: v for k, v in config.items() if k in reward_keys})
+    return ENVS[task](seed=seed, rewards=rewards,
+                      max_episode_steps=config.get("max_episode_steps"))
