@@ -1,0 +1,127 @@
+"""An optional Gymnasium adapter for the three tasks, so that off-the-shelf libraries
+(Stable-Baselines3, CleanRL, Gymnasium's wrappers and vector envs) can train on them.
+
+snnrl's own environments (snnrl/tasks.py) follow Gymnasium's API without importing
+it, so that the core package needs only numpy, pymunk and matplotlib. This module is
+the thin layer those libraries need on top: `gymnasium.Env` subclasses with
+`gymnasium.spaces.Box` spaces, registered ids, and Gymnasium's `reset` signature.
+
+    pip install -e ".[gym]"
+
+    import gymnasium
+    import snnrl.gym                          # registers the ids below
+    env = gymnasium.make("snnrl/Reach-v0")    # or Transfer-v0, EndToEnd-v0
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+
+| id                   | class       | task       | obs | action | max_episode_steps |
+|----------------------|-------------|------------|-----|--------|-------------------|
+| snnrl/Reach-v0       | ReachEnv    | reach      | 9   | 2      | 200               |
+| snnrl/Transfer-v0    | TransferEnv | transfer   | 6   | 2      | 200               |
+| snnrl/EndToEnd-v0    | EndToEndEnv | end_to_end | 7   | 3      | 400               |
+
+Observations, actions, rewards, info and reset options are those of snnrl.tasks.
+Extra keyword arguments go to `make_env`: `gymnasium.make("snnrl/Reach-v0", R_goal=50)`.
+
+Seeding: `reset(seed=s)` seeds Gymnasium's `np_random` (`super().reset`) and resets
+the wrapped env with the same seed, so an episode here and `make_env(task).reset(seed=s)`
+start alike; `reset()` without a seed continues the wrapped env's generator.
+
+Time limits: a registered id leaves the episode length to Gymnasium's TimeLimit
+wrapper (the wrapped env's own limit is switched off with max_episode_steps=-1), so
+`gymnasium.make(id, max_episode_steps=n)` gives episodes of n steps for any n. The
+TimeLimit wrapper, not the env, then reports the truncation: info["event"] is None,
+not "timeout", at the limit. Built directly (`ReachEnv()`), the env keeps the task's
+own limit from `tasks.MAX_EPISODE_STEPS`.
+"""
+
+import sys
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError as err:
+    raise ImportError('snnrl.gym needs gymnasium, an optional extra: pip install -e ".[gym]"',
+                      name="gymnasium") from err
+
+from snnrl import tasks
+
+NO_LIMIT = -1    # max_episode_steps that switches the wrapped env's own limit off (as in gymnasium.make)
+
+
+class SnnrlEnv(gymnasium.Env):
+    """A snnrl task as a `gymnasium.Env`; subclasses set `task`."""
+
+    task = None
+    metadata = {"render_modes": ["rgb_array"],
+                "render_fps": tasks.GantryEnv.metadata["render_fps"]}   # 20 Hz control
+
+    def __init__(self, render_mode=None, max_episode_steps=None, **config):
+        """render_mode: None or "rgb_array". max_episode_steps: the wrapped env's own
+        limit; None for the task's, NO_LIMIT (-1) for none. config goes to make_env."""
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                             f"got {render_mode!r}")
+        self.render_mode = render_mode
+        if max_episode_steps == NO_LIMIT:
+            max_episode_steps = sys.maxsize      # never reached: TimeLimit ends the episode
+        self.env = tasks.make_env(self.task, max_episode_steps=max_episode_steps, **config)
+        self.observation_space = _box(self.env.observation_space)
+        self.action_space = _box(self.env.action_space)
+
+    def reset(self, *, seed=None, options=None):
+        """Start an episode; the same seed gives the same episode (options: see tasks)."""
+        super().reset(seed=seed)
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        """One control step (0.05 s); actions in [-1, 1], as in snnrl.tasks."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, float(reward), bool(terminated), bool(truncated), info  # Python scalars (SB3)
+
+    def render(self):
+        """RGB uint8 array (H, W, 3) with render_mode="rgb_array"; None otherwise."""
+        if self.render_mode is None:
+            gymnasium.logger.warn('render() without a render_mode: make the env with '
+                                  'render_mode="rgb_array"')
+            return None
+        return self.env.render()
+
+    def close(self):
+        self.env.close()
+
+
+def _box(space):
+    """A gymnasium Box with the bounds, shape and dtype of a tasks.Box."""
+    return spaces.Box(low=space.low, high=space.high, shape=space.shape, dtype=space.dtype)
+
+
+class ReachEnv(SnnrlEnv):
+    """Reach the grasp pose over the box (paper §3.1; tasks.ReachEnv)."""
+    task = "reach"
+
+
+class TransferEnv(SnnrlEnv):
+    """Carry the grasped box to the goal (paper §3.2; tasks.TransferEnv)."""
+    task = "transfer"
+
+
+class EndToEndEnv(SnnrlEnv):
+    """Reach, grasp and carry in one policy (paper §5.3; tasks.EndToEndEnv)."""
+    task = "end_to_end"
+
+
+IDS = {"snnrl/Reach-v0": ReachEnv, "snnrl/Transfer-v0": TransferEnv,
+       "snnrl/EndToEnd-v0": EndToEndEnv}
+
+
+def register():
+    """Register the ids with their time limits; safe to call again (no re-registration)."""
+    for env_id, cls in IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=f"snnrl.gym:{cls.__name__}",
+                               max_episode_steps=tasks.MAX_EPISODE_STEPS[cls.task],
+                               kwargs={"max_episode_steps": NO_LIMIT})
+
+
+register()
