@@ -1,0 +1,124 @@
+"""Tests of the figures (snnrl/plots.py): every figure is written, atomically, from
+synthetic records, including degenerate ones; the heat map counts what it is given."""
+
+import numpy as np
+import pytest
+
+from snnrl import plots
+from snnrl.experiments import summarise
+
+CONFIGS = [{"start": (-0.3 + 0.2 * k, 0.6), "box": (0.1 * k - 0.1, 0.2, 0.1 * k), "goal": (0.2, 0.4)}
+           for k in range(4)]
+
+
+def straight(a, b, n=15):
+    return np.linspace(a, b, n).astype(np.float32)
+
+
+def trial(config, success=True, n=15, time=1.0):
+    """A record whose path goes x first, then down onto the box (as experiments.rollout's)."""
+    (sx, sy), (bx, by) = config["start"], config["box"][:2]
+    path = np.concatenate([straight((sx, sy), (bx, sy), n), straight((bx, sy), (bx, by), n)[1:]])
+    return {"success": success, "event": "goal" if success else "timeout",
+            "time": time if success else None, "path": path}
+
+
+def results(success=True, trials=3, n=15):
+    return [[trial(c, success and (i % 2 == 0 or k == 0), n, 0.5 + 0.1 * k) for i in range(trials)]
+            for k, c in enumerate(CONFIGS)]
+
+
+def written(path):
+    assert path.exists() and path.stat().st_size > 1000
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(path.parent.glob("*.tmp*"))
+    return True
+
+
+def test_visit_histogram_counts_every_point_inside_the_extent():
+    paths = [np.array([[0.0, 0.1], [0.45, 0.70], [-0.45, 0.0]]),   # corners count (edges included)
+             np.array([[0.5, 0.1], [0.0, -0.01]]),                  # both outside
+             np.array([[0.1, 0.1]]), np.empty((0, 2))]
+    counts = plots.visit_histogram(paths, bins=(9, 7), extent=plots.WORKSPACE)
+    assert counts.shape == (7, 9) and counts.sum() == 4
+    assert counts[1, 4] == 1                     # row = y cell, column = x cell, origin lower
+    assert plots.visit_histogram([]).sum() == 0
+
+
+def test_desired_paths():
+    c = {"start": (-0.3, 0.6), "box": (0.1, 0.2, 0.0), "goal": (0.2, 0.4)}
+    np.testing.assert_allclose(plots.desired_path(c, "reach"), [(-0.3, 0.6), (0.1, 0.6), (0.1, 0.2)])
+    transfer = {"box": (0.1, 0.2, 0.0), "goal": (0.2, 0.4)}
+    np.testing.assert_allclose(plots.desired_path(transfer, "transfer"), [(0.1, 0.2), (0.2, 0.4)])
+    assert plots.start_of(transfer) == (0.1, 0.2)
+    with pytest.raises(ValueError):
+        plots.desired_path(c, "sideways")
+
+
+def test_moving_rate():
+    rate = plots.moving_rate([1, 0, 1, 1], window=2)
+    np.testing.assert_allclose(rate, [1.0, 0.5, 0.5, 1.0])
+    assert len(plots.moving_rate([])) == 0
+
+
+def test_per_env_mean_and_std_over_seeds_skip_missing_times():
+    seeds = [{"per_env_time": [1.0, None]}, {"per_env_time": [3.0, None]}]
+    mean, std = plots.per_env(seeds, "per_env_time")
+    assert mean[0] == 2.0 and std[0] == 1.0 and np.isnan(mean[1])
+    assert plots.per_env(seeds[0], "per_env_time")[1] is None
+
+
+def test_bar_figures(tmp_path):
+    good, bad = summarise(results()), summarise(results(success=False))
+    assert bad["per_env_time"][1] is None and bad["time_mean"] is None
+    seeds = {"hybrid": [good, summarise(results(trials=4))]}
+    both = {"hybrid": good, "ddpg": bad}
+    assert plots.fig_success_bars(both, tmp_path / "s.png", "reach", seed_summaries=seeds) == str(tmp_path / "s.png")
+    plots.fig_time_bars(both, tmp_path / "t.png", "reach", seed_summaries=seeds)
+    plots.fig_time_bars({"ddpg": bad}, tmp_path / "t1.png", "no successes")       # all None
+    plots.fig_success_bars({}, tmp_path / "e.png", "no agents")
+    plots.fig_success_bars({"ddpg": [good, bad]}, tmp_path / "l.png", "a list of seeds")
+    for name in ("s.png", "t.png", "t1.png", "e.png", "l.png"):
+        assert written(tmp_path / name)
+
+
+def test_spatial_figures(tmp_path):
+    res = results()
+    plots.fig_heatmaps(res, CONFIGS, tmp_path / "h.png", "reach")
+    transfer = [{"box": c["box"], "goal": c["goal"]} for c in CONFIGS]
+    plots.fig_heatmaps(res, transfer, tmp_path / "h2.png", "transfer", desired="transfer")
+    plots.fig_elliptical(res[1], CONFIGS[1], tmp_path / "e.png", "Fig. 3")
+    plots.fig_end_to_end(res, CONFIGS, tmp_path / "x.png", "end to end")
+    for name in ("h.png", "h2.png", "e.png", "x.png"):
+        assert written(tmp_path / name)
+
+
+def test_spatial_figures_survive_degenerate_input(tmp_path):
+    failed = results(success=False, n=1)                  # one-point paths, no success
+    plots.fig_heatmaps(failed[:2], CONFIGS[:2], tmp_path / "h.png", "two envs only")
+    plots.fig_heatmaps([], [], tmp_path / "h0.png", "nothing")
+    plots.fig_elliptical([], CONFIGS[0], tmp_path / "e.png", "no trials")
+    plots.fig_end_to_end(failed, CONFIGS, tmp_path / "x.png", "all failed")
+    for name in ("h.png", "h0.png", "e.png", "x.png"):
+        assert written(tmp_path / name)
+
+
+def test_training_curves(tmp_path):
+    rng = np.random.default_rng(0)
+    run = lambda p: {"curve": {"success": list(rng.random(60) < p)}, "checks": [(10, 0.2), (20, 0.5)]}
+    curves = {("reach", "hybrid"): [run(0.8), run(0.6)], ("reach", "ddpg"): [run(0.3)],
+              ("transfer", "hybrid"): [{"success": [True, False], "checks": []}],
+              ("transfer", "ddpg"): []}
+    plots.fig_training_curves(curves, tmp_path / "c.png", "training")
+    plots.fig_training_curves({}, tmp_path / "c0.png", "no runs")
+    assert written(tmp_path / "c.png") and written(tmp_path / "c0.png")
+
+
+def test_a_failed_save_leaves_no_file(tmp_path, monkeypatch):
+    def broken(self, path, **kw):
+        open(path, "wb").write(b"half")
+        raise OSError("disk full")
+    monkeypatch.setattr(plots.Figure, "savefig", broken)
+    with pytest.raises(OSError):
+        plots.fig_success_bars({}, tmp_path / "s.png", "x")
+    assert not list(tmp_path.iterdir())
