@@ -1,6 +1,227 @@
-"""reproduce.py: every experiment of the paper in one command (not built yet)."""
+"""Every experiment of the paper in one command (SPEC §8).
 
+    python reproduce.py                 # everything: 3 tasks + chained, both agents, 3 seeds
+    python reproduce.py --quick         # tiny budgets, the same code path, every output
+
+Writes to --out (default results/): metrics.json, REPORT.md, the figures of the paper
+(fig3_elliptical.png, fig5-fig11) and training_curves.png; checkpoints/ and evals/ keep
+each finished training and evaluation, so an interrupted run resumes where it stopped
+(--retrain starts afresh). A full default run also rewrites README.md's Results section.
+"""
+
+import argparse
+import os
 import sys
+import time
+from pathlib import Path
+
+TASK_CHOICES = ("reach", "transfer", "end_to_end", "chained")
+README_START, README_END = "<!-- results:start -->", "<!-- results:end -->"
+
+
+def positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def task_list(text):
+    tasks = [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [t for t in tasks if t not in TASK_CHOICES]
+    if unknown or not tasks:
+        raise argparse.ArgumentTypeError(
+            f"unknown task(s) {', '.join(unknown) or repr(text)}; valid: {', '.join(TASK_CHOICES)}")
+    return tuple(t for t in TASK_CHOICES if t in tasks)
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(description="Reproduce every table and figure of the paper.")
+    parser.add_argument("--quick", action="store_true", help="tiny budgets, same code path (< 2 min)")
+    parser.add_argument("--seeds", type=positive_int, help="independent training runs (default 3; --quick 1)")
+    parser.add_argument("--out", default="results", help="output folder (default results/)")
+    parser.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
+                        help="parallel processes (default: the machine's cores)")
+    parser.add_argument("--only", type=task_list, default=TASK_CHOICES,
+                        help=f"comma-separated subset of {','.join(TASK_CHOICES)}")
+    parser.add_argument("--retrain", action="store_true", help="ignore finished checkpoints")
+    parser.add_argument("--episodes", type=positive_int, help="episodes per training environment "
+                        "(default: the paper's 100; --quick 2)")
+    parser.add_argument("--trials", type=positive_int, help="trials per evaluation environment "
+                        "(default: the paper's 50 / 17 / 50; --quick 2)")
+    return parser.parse_args(argv)
+
+
+def make_protocol(args):
+    from snnrl.ddpg import DDPGConfig
+    from snnrl.experiments import EVAL_TRIALS, Protocol
+    if args.quick:
+        protocol = Protocol(episodes_per_env=2, actor_hidden=(64, 64), select_every=2, select_trials=1,
+                            eval_trials={task: 2 for task in EVAL_TRIALS},
+                            ddpg=DDPGConfig(critic_hidden=(64, 64), batch_size=32, warmup_steps=100,
+                                            noise_decay_steps=1000))
+    else:
+        protocol = Protocol()
+    if args.episodes:
+        protocol.episodes_per_env = args.episodes
+    if args.trials:
+        protocol.eval_trials = {task: args.trials for task in EVAL_TRIALS}
+    return protocol
+
+
+# ---- jobs, run in worker processes -------------------------------------------------
+
+def run_training(task, agent, seed, protocol, out, retrain):
+    from snnrl.experiments import evaluation_job, training_job
+    result, fresh = training_job(task, agent, seed, protocol, out, retrain)
+    records, extra = evaluation_job(task, agent, seed, protocol, out, result, fresh or retrain)
+    summary = {k: v for k, v in result.items() if k not in ("best_actor", "final_actor")}
+    return (task, agent, seed), {"train": summary, "records": records, "extra": extra}
+
+
+def run_chained(agent, seed, protocol, out, fresh):
+    from snnrl.experiments import chained_job, job_paths, load_training
+    reach = load_training(job_paths(out, "reach", agent, seed)[0], protocol)
+    transfer = load_training(job_paths(out, "transfer", agent, seed)[0], protocol)
+    records, extra = chained_job(agent, seed, protocol, out, reach, transfer, fresh)
+    return ("chained", agent, seed), {"records": records, "extra": extra}
+
+
+def run_all(calls, jobs, started, label):
+    """Run (function, args) calls on `jobs` processes, printing progress; returns results."""
+    results = {}
+    if jobs == 1:
+        for fn, args in calls:
+            key, value = fn(*args)
+            results[key] = value
+            print(f"[run] {label} {len(results)}/{len(calls)} done, {(time.time() - started) / 60:.1f} min",
+                  flush=True)
+        return results
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+        futures = [pool.submit(fn, *args) for fn, args in calls]
+        for future in as_completed(futures):
+            key, value = future.result()
+            results[key] = value
+            elapsed = time.time() - started
+            print(f"[run] {label} {len(results)}/{len(calls)} done, {elapsed / 60:.1f} min elapsed",
+                  flush=True)
+    return results
+
+
+# ---- outputs -------------------------------------------------------------------------
+
+def write_figures(runs, out, seeds):
+    from snnrl import plots
+    from snnrl.experiments import summarise
+    from snnrl.tasks import EVAL_CONFIGS
+    figures = []
+
+    def seed_results(task, agent):
+        return [runs[(task, agent, s)]["records"] for s in seeds if (task, agent, s) in runs]
+
+    def summaries(task):
+        from snnrl.report import merge_seeds
+        return {a: summarise(merge_seeds(seed_results(task, a))) for a in ("hybrid", "ddpg")
+                if seed_results(task, a)}
+
+    def per_seed(task):
+        return {a: [summarise(r) for r in seed_results(task, a)] for a in ("hybrid", "ddpg")
+                if seed_results(task, a)}
+
+    first = seeds[0]
+    if ("reach", "hybrid", first) in runs:
+        reach = runs[("reach", "hybrid", first)]["records"]
+        figures.append(plots.fig_elliptical(reach[0], EVAL_CONFIGS["reach"][0], out / "fig3_elliptical.png",
+                                            "Fig. 3: the elliptical (x-first) approach, hybrid DDPG"))
+        figures.append(plots.fig_heatmaps(reach, EVAL_CONFIGS["reach"], out / "fig7_reach_heatmaps.png",
+                                          "Fig. 7: box reach, hybrid DDPG, visited positions", "reach"))
+    if seed_results("reach", "hybrid") or seed_results("reach", "ddpg"):
+        figures.append(plots.fig_success_bars(summaries("reach"), out / "fig5_reach_success.png",
+                                              "Fig. 5: box reach, success per environment",
+                                              seed_summaries=per_seed("reach")))
+        figures.append(plots.fig_time_bars(summaries("reach"), out / "fig6_reach_time.png",
+                                           "Fig. 6: box reach, execution time per environment",
+                                           seed_summaries=per_seed("reach")))
+    if seed_results("transfer", "hybrid") or seed_results("transfer", "ddpg"):
+        figures.append(plots.fig_success_bars(summaries("transfer"), out / "fig8_transfer_success.png",
+                                              "Fig. 8: box transfer, success per environment",
+                                              seed_summaries=per_seed("transfer")))
+        figures.append(plots.fig_time_bars(summaries("transfer"), out / "fig9_transfer_time.png",
+                                           "Fig. 9: box transfer, execution time per environment",
+                                           seed_summaries=per_seed("transfer")))
+    if ("transfer", "hybrid", first) in runs:
+        figures.append(plots.fig_heatmaps(runs[("transfer", "hybrid", first)]["records"],
+                                          EVAL_CONFIGS["transfer"], out / "fig10_transfer_heatmaps.png",
+                                          "Fig. 10: box transfer, hybrid DDPG, visited positions", "transfer"))
+    if ("end_to_end", "hybrid", first) in runs:
+        figures.append(plots.fig_end_to_end(runs[("end_to_end", "hybrid", first)]["records"],
+                                            EVAL_CONFIGS["end_to_end"], out / "fig11_end_to_end.png",
+                                            "Fig. 11: end-to-end learning, hybrid DDPG"))
+    curves = {(t, a): [r["train"] for k, r in sorted(runs.items()) if k[:2] == (t, a) and "train" in r]
+              for t in ("reach", "transfer", "end_to_end") for a in ("hybrid", "ddpg")}
+    curves = {k: v for k, v in curves.items() if v}
+    figures.append(plots.fig_training_curves(curves, out / "training_curves.png",
+                                             "Training: success over the last 20 episodes"))
+    return figures
+
+
+def update_readme(readme, tables):
+    """Replace README.md's Results section between its markers with the run's tables."""
+    from snnrl.report import write_atomic
+    text = readme.read_text()
+    if README_START not in text or README_END not in text:
+        return False
+    head, rest = text.split(README_START, 1)
+    _, tail = rest.split(README_END, 1)
+    write_atomic(readme, f"{head}{README_START}\n{tables}\n{README_END}{tail}")
+    return True
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    if args.jobs > 1:  # one BLAS thread per process: the processes share the cores
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+    from snnrl import report
+    from snnrl.experiments import AGENTS
+
+    started = time.time()
+    protocol = make_protocol(args)
+    seeds = list(range(args.seeds or (1 if args.quick else 3)))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_tasks = [t for t in ("end_to_end", "transfer", "reach")
+                   if t in args.only or (t in ("reach", "transfer") and "chained" in args.only)]
+    calls = [(run_training, (t, a, s, protocol, out, args.retrain))
+             for t in train_tasks for a in AGENTS for s in seeds]
+    print(f"[run] {len(calls)} trainings on {args.jobs} processes, output in {out}/", flush=True)
+    runs = run_all(calls, args.jobs, started, "trainings")
+    if "chained" in args.only:
+        runs.update(run_all([(run_chained, (a, s, protocol, out, args.retrain)) for a in AGENTS for s in seeds],
+                            args.jobs, started, "chained evaluations"))
+    runs = {k: v for k, v in runs.items() if k[0] in args.only}
+
+    figures = write_figures(runs, out, seeds)
+    grouped = {}
+    for (task, agent, seed), run in sorted(runs.items()):
+        grouped.setdefault((task, agent), []).append(run)
+    command = "python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    config = {"command": command.strip(), "quick": args.quick, "seeds": seeds, "only": list(args.only),
+              "jobs": args.jobs, "protocol": protocol.to_dict()}
+    metrics = report.build_metrics(grouped, protocol, config, time.time() - started)
+    report.write_metrics(out / "metrics.json", metrics)
+    report.write_report(out / "REPORT.md", metrics, figures, command.strip())
+    default_run = not (args.quick or args.episodes or args.trials or args.seeds not in (None, 3)) \
+        and args.only == TASK_CHOICES and out.resolve() == Path("results").resolve()
+    if default_run and update_readme(Path(__file__).with_name("README.md"), report.results_tables(metrics)):
+        print("[run] README.md Results section updated", flush=True)
+    print(f"[run] done in {(time.time() - started) / 60:.1f} min: {out / 'REPORT.md'}", flush=True)
+
 
 if __name__ == "__main__":
-    sys.exit("reproduce.py is not built yet: the experiments land with the reproduce.py issue.")
+    main()

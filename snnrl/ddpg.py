@@ -40,7 +40,7 @@ class DDPGConfig:
     target_noise_clip: the clip of that noise.
     policy_delay:     actor and targets update every this many critic updates (TD3) (*).
     preact_penalty:   weight of mean(z^2) on the actor's pre-tanh z (keeps tanh unsaturated) (*).
-    updates_per_step: gradient updates per environment step after warm-up.
+    update_every:     environment steps between gradient updates (1: every step).
     """
 
     gamma: float = 0.99
@@ -59,7 +59,7 @@ class DDPGConfig:
     target_noise_clip: float = 0.5
     policy_delay: int = 2
     preact_penalty: float = 0.2
-    updates_per_step: int = 1
+    update_every: int = 1
 
     @classmethod
     def plain(cls, **overrides):
@@ -160,14 +160,13 @@ class DDPG:
 
     # ---- learning ----------------------------------------------------------------
     def observe(self, obs, act, rew, next_obs, terminated):
-        """Store a transition; after warm-up run `updates_per_step` updates. Returns losses."""
+        """Store a transition; after warm-up, update every `update_every` steps. Returns losses."""
         self.buffer.add(obs, act, rew, next_obs, terminated)
         self.steps += 1
-        losses = {}
-        if self.steps >= self.config.warmup_steps and len(self.buffer) >= self.config.batch_size:
-            for _ in range(self.config.updates_per_step):
-                losses = self.update(*self.buffer.sample(self.config.batch_size, self.rng))
-        return losses
+        cfg = self.config
+        if self.steps < cfg.warmup_steps or len(self.buffer) < cfg.batch_size or self.steps % cfg.update_every:
+            return {}
+        return self.update(*self.buffer.sample(cfg.batch_size, self.rng))
 
     def update(self, obs, act, rew, next_obs, terminated):
         """One critic step (and, every policy_delay, one actor step and target update)."""

@@ -30,6 +30,7 @@ VOLTAGE_DECAY = 0.75     # beta:  v_t = beta v_{t-1} (1 - o_{t-1}) + c_t
 V_TH = 0.5               # firing threshold
 SURROGATE_HALF_WIDTH = 0.5                      # a: the rectangle spans |v - V_th| < a
 SURROGATE_SCALE = 1.0 / (2 * SURROGATE_HALF_WIDTH)  # 1/(2a) = 1: the rectangle's height
+OUTPUT_BIAS_INIT = V_TH * (1 - CURRENT_DECAY)  # constant drive b: c_t -> b / (1 - alpha) = V_th
 ENCODINGS = ("bernoulli", "deterministic")
 DECODINGS = ("rate", "population")
 
@@ -238,6 +239,9 @@ class SpikingActor:
         self.rng = np.random.default_rng() if rng is None else rng
         sizes = (2 * self.obs_dim,) + self.hidden + (self.act_dim * self.population,)
         self.layers = [Linear(a, b, self.rng, dtype) for a, b in zip(sizes[:-1], sizes[1:])]
+        # Output neurons start at the threshold, as a tanh actor starts at 0: with the
+        # default init they never fire (every action -1) and sit out of the surrogate window.
+        self.layers[-1].bias.data[:] = OUTPUT_BIAS_INIT
         if decoding == "population":
             bound = 1.0 / np.sqrt(self.population)  # as nn.Linear(population, 1) per action
             shape = (self.act_dim, self.population)

@@ -1,0 +1,89 @@
+"""Smoke test of reproduce.py (CleanRL's tests/test_mujoco.py style): the whole pipeline
+on tiny budgets, its outputs and their layout, determinism, resuming, and bad flags."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ["fig3_elliptical.png", "fig5_reach_success.png", "fig6_reach_time.png",
+           "fig7_reach_heatmaps.png", "fig8_transfer_success.png", "fig9_transfer_time.png",
+           "fig10_transfer_heatmaps.png", "fig11_end_to_end.png", "training_curves.png"]
+TINY = ["--quick", "--episodes", "1", "--trials", "1", "--jobs", "1"]
+
+
+def reproduce(*args):
+    return subprocess.run([sys.executable, str(ROOT / "reproduce.py"), *args],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+
+
+def without_wall_clock(metrics):
+    metrics = json.loads(json.dumps(metrics))
+    metrics.pop("wall_s")
+    metrics["config"].pop("command")
+    for task in ("reach", "transfer", "end_to_end"):
+        for agent in metrics[task].values():
+            agent["training"].pop("wall_s")
+    return metrics
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    done = reproduce(*TINY, "--out", str(out))
+    assert done.returncode == 0, done.stderr[-3000:]
+    return out, done.stdout
+
+
+def test_every_output_is_written(first_run):
+    out, stdout = first_run
+    for name in ["metrics.json", "REPORT.md"] + FIGURES:
+        assert (out / name).stat().st_size > 0, name
+    assert not list(out.rglob("*.tmp*"))
+    assert "[reach hybrid seed 0] episode 2/2" in stdout   # progress is printed
+    report = (out / "REPORT.md").read_text()
+    assert "0.974 ± 0.040" in report and "Energy per action" in report
+
+
+def test_metrics_layout(first_run):
+    metrics = json.loads((first_run[0] / "metrics.json").read_text())
+    assert isinstance(metrics["wall_s"], float) and metrics["config"]["seeds"] == [0]
+    for task in ("reach", "transfer", "end_to_end", "chained"):
+        for agent in ("hybrid", "ddpg"):
+            entry = metrics[task][agent]
+            for key in ("success_mean", "success_std"):
+                assert isinstance(entry[key], float)
+            assert entry["time_mean"] is None or isinstance(entry["time_mean"], float)
+            assert len(entry["per_env_success"]) == 10 and len(entry["per_env_time"]) == 10
+            assert len(entry["seed_success"]) == 1
+    energy = metrics["energy"]
+    assert energy["hybrid"]["sops"] > 0 and energy["ddpg"]["macs"] == 9 * 64 + 64 * 64 + 64 * 2
+
+
+def test_same_seed_same_metrics_and_resume(first_run, tmp_path):
+    out, _ = first_run
+    again = reproduce(*TINY, "--out", str(tmp_path))
+    assert again.returncode == 0, again.stderr[-3000:]
+    first = json.loads((out / "metrics.json").read_text())
+    second = json.loads((tmp_path / "metrics.json").read_text())
+    assert without_wall_clock(first) == without_wall_clock(second)
+    resumed = reproduce(*TINY, "--out", str(tmp_path), "--only", "reach")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "reusing" in resumed.stdout and "episode 1/2" not in resumed.stdout
+    resumed_metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert resumed_metrics["reach"]["hybrid"]["per_env_success"] == second["reach"]["hybrid"]["per_env_success"]
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--seeds", "0"], "positive integer"),
+    (["--jobs", "two"], "positive integer"),
+    (["--only", "reach,grasp"], "unknown task(s) grasp"),
+    (["--fast"], "unrecognized arguments: --fast"),
+])
+def test_bad_flags_exit_with_status_2(flags, message):
+    done = reproduce(*flags)
+    assert done.returncode == 2
+    assert message in done.stderr
