@@ -48,6 +48,8 @@ def parse_args(argv):
     parser.add_argument("--only", type=task_list, default=TASK_CHOICES,
                         help=f"comma-separated subset of {','.join(TASK_CHOICES)}")
     parser.add_argument("--retrain", action="store_true", help="ignore finished checkpoints")
+    parser.add_argument("--ablations", action="store_true", help="also train the reach variants of "
+                        "snnrl.experiments.ABLATIONS (rate decoding, Bernoulli input, plain DDPG)")
     parser.add_argument("--episodes", type=positive_int, help="episodes per training environment "
                         "(default: the paper's 100; --quick 2)")
     parser.add_argument("--trials", type=positive_int, help="trials per evaluation environment "
@@ -74,12 +76,12 @@ def make_protocol(args):
 
 # ---- jobs, run in worker processes -------------------------------------------------
 
-def run_training(task, agent, seed, protocol, out, retrain):
+def run_training(task, agent, seed, protocol, out, retrain, label=None):
     from snnrl.experiments import evaluation_job, training_job
-    result, fresh = training_job(task, agent, seed, protocol, out, retrain)
-    records, extra = evaluation_job(task, agent, seed, protocol, out, result, fresh or retrain)
+    result, fresh = training_job(task, agent, seed, protocol, out, retrain, label=label)
+    records, extra = evaluation_job(task, agent, seed, protocol, out, result, fresh or retrain, label=label)
     summary = {k: v for k, v in result.items() if k not in ("best_actor", "final_actor")}
-    return (task, agent, seed), {"train": summary, "records": records, "extra": extra}
+    return (task, label or agent, seed), {"train": summary, "records": records, "extra": extra}
 
 
 def run_chained(agent, seed, protocol, out, fresh):
@@ -188,7 +190,7 @@ def main(argv=None):
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
     from snnrl import report
-    from snnrl.experiments import AGENTS
+    from snnrl.experiments import ABLATIONS, AGENTS, ablation_protocol
 
     started = time.time()
     protocol = make_protocol(args)
@@ -199,12 +201,17 @@ def main(argv=None):
                    if t in args.only or (t in ("reach", "transfer") and "chained" in args.only)]
     calls = [(run_training, (t, a, s, protocol, out, args.retrain))
              for t in train_tasks for a in AGENTS for s in seeds]
+    if args.ablations:
+        calls += [(run_training, ("reach", agent, s, ablation_protocol(protocol, changes), out,
+                                  args.retrain, label))
+                  for label, (agent, changes) in ABLATIONS.items() for s in seeds]
     print(f"[run] {len(calls)} trainings on {args.jobs} processes, output in {out}/", flush=True)
     runs = run_all(calls, args.jobs, started, "trainings")
     if "chained" in args.only:
         runs.update(run_all([(run_chained, (a, s, protocol, out, args.retrain)) for a in AGENTS for s in seeds],
                             args.jobs, started, "chained evaluations"))
-    runs = {k: v for k, v in runs.items() if k[0] in args.only}
+    ablations = {k: v for k, v in runs.items() if k[1] in ABLATIONS}
+    runs = {k: v for k, v in runs.items() if k[0] in args.only and k[1] in AGENTS}
 
     figures = write_figures(runs, out, seeds)
     grouped = {}
@@ -212,8 +219,10 @@ def main(argv=None):
         grouped.setdefault((task, agent), []).append(run)
     command = "python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)
     config = {"command": command.strip(), "quick": args.quick, "seeds": seeds, "only": list(args.only),
-              "jobs": args.jobs, "protocol": protocol.to_dict()}
+              "jobs": args.jobs, "ablations": args.ablations, "protocol": protocol.to_dict()}
     metrics = report.build_metrics(grouped, protocol, config, time.time() - started)
+    if ablations:
+        metrics["ablations"] = report.ablation_metrics(ablations, ABLATIONS)
     report.write_metrics(out / "metrics.json", metrics)
     report.write_report(out / "REPORT.md", metrics, figures, command.strip())
     default_run = not (args.quick or args.episodes or args.trials or args.seeds not in (None, 3)) \

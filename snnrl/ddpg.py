@@ -11,6 +11,7 @@ learn reach within the paper's budget (SPEC §6); `DDPGConfig.plain()` switches 
 import copy
 import json
 import os
+from collections import deque
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
@@ -41,6 +42,9 @@ class DDPGConfig:
     policy_delay:     actor and targets update every this many critic updates (TD3) (*).
     preact_penalty:   weight of mean(z^2) on the actor's pre-tanh z (keeps tanh unsaturated) (*).
     update_every:     environment steps between gradient updates (1: every step).
+    reward_scale:     rewards are multiplied by this before learning (Q in smaller units).
+    n_step:           transitions carry n-step returns sum_k gamma^k r_{t+k} and bootstrap
+                      from s_{t+n} with gamma^n (Sutton & Barto §7.1; 1 = Lillicrap et al.).
     """
 
     gamma: float = 0.99
@@ -60,6 +64,8 @@ class DDPGConfig:
     policy_delay: int = 2
     preact_penalty: float = 0.2
     update_every: int = 1
+    reward_scale: float = 1.0
+    n_step: int = 1
 
     @classmethod
     def plain(cls, **overrides):
@@ -88,21 +94,49 @@ class ReplayBuffer:
         self.rew = np.zeros(capacity, np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), np.float32)
         self.terminated = np.zeros(capacity, np.float32)
+        self.discount = np.zeros(capacity, np.float32)   # gamma^m of an m-step transition
         self.capacity, self.index, self.size = int(capacity), 0, 0
 
-    def add(self, obs, act, rew, next_obs, terminated):
+    def add(self, obs, act, rew, next_obs, terminated, discount):
         i = self.index
         self.obs[i], self.act[i], self.rew[i] = obs, act, rew
-        self.next_obs[i], self.terminated[i] = next_obs, terminated
+        self.next_obs[i], self.terminated[i], self.discount[i] = next_obs, terminated, discount
         self.index = (i + 1) % self.capacity   # overwrite the oldest once full
         self.size = min(self.size + 1, self.capacity)
 
     def sample(self, batch_size, rng):
         idx = rng.integers(0, self.size, batch_size)
-        return self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx], self.terminated[idx]
+        return (self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx],
+                self.terminated[idx], self.discount[idx])
 
     def __len__(self):
         return self.size
+
+
+class NStep:
+    """Turns one-step transitions into n-step ones: (s_t, a_t, sum_{k<m} gamma^k r_{t+k},
+    s_{t+m}, terminated, gamma^m), m = n, or fewer at the end of an episode."""
+
+    def __init__(self, n, gamma):
+        self.n, self.gamma, self.pending = int(n), float(gamma), deque()
+
+    def push(self, obs, act, rew, next_obs, terminated, truncated):
+        self.pending.append((obs, act, rew, next_obs, terminated))
+        ready = [self._emit()] if len(self.pending) == self.n else []
+        if terminated or truncated:   # the episode is over: flush with shorter horizons
+            while self.pending:
+                ready.append(self._emit())
+        return ready
+
+    def _emit(self):
+        total, discount = 0.0, 1.0
+        for _, _, r, _, _ in self.pending:
+            total += discount * r
+            discount *= self.gamma
+        obs, act = self.pending[0][:2]
+        next_obs, terminated = self.pending[-1][3:]
+        self.pending.popleft()
+        return obs, act, total, next_obs, terminated, discount
 
 
 def soft_update(target, source, tau):
@@ -134,6 +168,7 @@ class DDPG:
         self.actor_opt = Adam(actor.parameters(), lr=cfg.actor_lr)
         self.critic_opts = [Adam(c.parameters(), lr=cfg.critic_lr) for c in self.critics]
         self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size)
+        self.nstep = NStep(cfg.n_step, cfg.gamma)
         self.steps, self.updates = 0, 0
 
     # ---- acting ------------------------------------------------------------------
@@ -159,17 +194,20 @@ class DDPG:
         return np.clip(action, -1, 1).astype(np.float32)
 
     # ---- learning ----------------------------------------------------------------
-    def observe(self, obs, act, rew, next_obs, terminated):
-        """Store a transition; after warm-up, update every `update_every` steps. Returns losses."""
-        self.buffer.add(obs, act, rew, next_obs, terminated)
+    def observe(self, obs, act, rew, next_obs, terminated, truncated=False):
+        """Store a transition; after warm-up, update every `update_every` steps. Returns losses.
+        `truncated` marks a time-limit end (no terminal state, but the episode is over)."""
+        for transition in self.nstep.push(obs, act, rew, next_obs, terminated, truncated):
+            self.buffer.add(*transition)
         self.steps += 1
         cfg = self.config
         if self.steps < cfg.warmup_steps or len(self.buffer) < cfg.batch_size or self.steps % cfg.update_every:
             return {}
         return self.update(*self.buffer.sample(cfg.batch_size, self.rng))
 
-    def update(self, obs, act, rew, next_obs, terminated):
-        """One critic step (and, every policy_delay, one actor step and target update)."""
+    def update(self, obs, act, rew, next_obs, terminated, discount=None):
+        """One critic step (and, every policy_delay, one actor step and target update).
+        `discount` is gamma^m per transition (n-step returns); None means gamma."""
         cfg = self.config
         with no_grad():
             next_act = self.target_actor(next_obs).data
@@ -178,9 +216,12 @@ class DDPG:
                 next_act = np.clip(next_act + np.clip(eps, -cfg.target_noise_clip, cfg.target_noise_clip), -1, 1)
             next_act = next_act.astype(np.float32)
             next_q = np.min([c(next_obs, next_act).data[:, 0] for c in self.target_critics], axis=0)
-        # y = r + gamma (1 - terminated) Q'(s', mu'(s')): bootstrap unless the episode really
-        # ended; a time-limit truncation is stored as terminated = 0 and does bootstrap.
-        target = Tensor((rew + cfg.gamma * (1.0 - terminated) * next_q)[:, None].astype(np.float32))
+        # y = r + gamma (1 - terminated) Q'(s', mu'(s')) (gamma^n, r the n-step return, for
+        # n-step transitions): bootstrap unless the episode really ended; a time-limit
+        # truncation is stored as terminated = 0 and does bootstrap.
+        discount = cfg.gamma if discount is None else discount
+        y = cfg.reward_scale * rew + discount * (1.0 - terminated) * next_q
+        target = Tensor(y[:, None].astype(np.float32))
         losses = {}
         for k, (critic, opt) in enumerate(zip(self.critics, self.critic_opts)):
             opt.zero_grad()

@@ -20,6 +20,14 @@ from snnrl.nets import MLP
 from snnrl.tasks import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter, make_env
 
 AGENTS = ("hybrid", "ddpg")
+# Variants of reach trained beside the main agents (reproduce.py --ablations):
+# label -> (agent, Protocol fields to change); "plain" swaps in DDPGConfig.plain().
+ABLATIONS = {
+    "hybrid-rate": ("hybrid", {"decoding": "rate"}),          # Tang et al.'s rate decoding
+    "hybrid-bernoulli": ("hybrid", {"encoding": "bernoulli"}),  # Tang et al.'s input spikes
+    "hybrid-plain": ("hybrid", {"plain": True}),              # no TD3 stabilisers
+    "ddpg-plain": ("ddpg", {"plain": True}),                  # Lillicrap et al.'s DDPG
+}
 EVAL_TRIALS = {"reach": 50, "transfer": 17, "end_to_end": 50}   # §4.1, §4.2; SPEC §7
 
 
@@ -32,7 +40,9 @@ class Protocol:
     actor_hidden:     hidden widths of either actor (SPEC §5; Tang et al. 256-256-256).
     timesteps:        spiking actor's T (Tang et al.: 5).
     encoding:         spiking actor's input encoding (SPEC §6: "deterministic" by default).
-    decoding:         spiking actor's output decoding, "rate" (Tang et al.) or "population".
+    decoding:         spiking actor's output decoding: "population" (PopSAN's 10 neurons per
+                      action and a learned readout; measured: rate decoding, Tang et al.'s,
+                      hovers above the box and times out, see REPORT.md's ablations).
     select_every:     episodes between noise-free checks on the training environments;
                       the best check's weights are the evaluated checkpoint (SPEC §6).
     select_trials:    trials per training environment in each check.
@@ -46,7 +56,7 @@ class Protocol:
     actor_hidden: tuple = (256, 256)
     timesteps: int = 5
     encoding: str = "deterministic"
-    decoding: str = "rate"
+    decoding: str = "population"
     select_every: int = 10
     select_trials: int = 3
     update_every: dict = field(default_factory=lambda: {"reach": 1, "transfer": 1, "end_to_end": 4})
@@ -59,6 +69,16 @@ class Protocol:
         d = asdict(self)
         d["ddpg"] = self.ddpg.to_dict()
         return d
+
+
+def ablation_protocol(protocol, changes):
+    """`protocol` with an ablation's changes (ABLATIONS)."""
+    changes = dict(changes)
+    if changes.pop("plain", False):
+        kept = {k: v for k, v in asdict(protocol.ddpg).items()
+                if k not in ("twin_critics", "target_noise", "policy_delay", "preact_penalty")}
+        changes["ddpg"] = DDPGConfig.plain(**kept)
+    return replace(protocol, **changes)
 
 
 def check_choice(name, value, valid):
@@ -79,18 +99,6 @@ def make_agent(task, agent, protocol, rng):
     env = make_env(task)
     actor = make_actor(agent, env.obs_dim, env.act_dim, protocol, rng)
     return DDPG(actor, env.obs_dim, env.act_dim, protocol.ddpg, rng)
-
-
-def run_episode(env, policy, options):
-    """One episode; policy(obs) -> action. Returns (return, final info, steps)."""
-    obs, info = env.reset(options=options)
-    total, steps = 0.0, 0
-    while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        total += reward
-        steps += 1
-        if terminated or truncated:
-            return total, info, steps
 
 
 def train(task, agent, seed, protocol=None, progress=None):
@@ -124,7 +132,7 @@ def train(task, agent, seed, protocol=None, progress=None):
             action = learner.act(obs, explore=True)
             next_obs, reward, terminated, truncated, info = env.step(action)
             # store `terminated` only: a time-limit truncation is not a terminal state
-            learner.observe(obs, action, reward, next_obs, terminated)
+            learner.observe(obs, action, reward, next_obs, terminated, truncated)
             obs, total, steps = next_obs, total + reward, steps + 1
             if terminated or truncated:
                 break
@@ -155,13 +163,9 @@ def snapshot(actor):
 
 def check_training_envs(task, learner, trials, rng):
     """Noise-free success rate on the training environments, `trials` jittered runs each."""
-    env = make_env(task)
-    wins = 0
-    for config in TRAIN_CONFIGS[task]:
-        for _ in range(trials):
-            _, info, _ = run_episode(env, lambda o: learner.act(o), jitter(config, rng))
-            wins += info["success"]
-    return wins / (trials * len(TRAIN_CONFIGS[task]))
+    options = [jitter(config, rng) for config in TRAIN_CONFIGS[task] for _ in range(trials)]
+    records = rollout([make_env(task) for _ in options], learner.actor, options)
+    return float(np.mean([r["success"] for r in records]))
 
 
 # ---- evaluation (SPEC §7, §2.8, §2.9) ---------------------------------------------------
@@ -323,8 +327,9 @@ def load_records(path):
 
 # ---- jobs of a full run (reproduce.py), each resumable from its files -------------------
 
-def progress_printer(every=10, log=print):
-    """A train() progress callback printing task, agent, seed, episode, recent success, ETA."""
+def progress_printer(prefix, every=10, log=print):
+    """A train() progress callback printing `prefix` (task, agent, seed), episode, recent
+    success and an ETA."""
     history = []
 
     def callback(p):
@@ -335,7 +340,7 @@ def progress_printer(every=10, log=print):
         eta = p["elapsed"] / episode * (episodes - episode)
         best = max(p["checks"], key=lambda c: (c[1], c[0])) if p["checks"] else None
         best_text = f"best check {best[1]:.2f} @ {best[0]}" if best else "no check yet"
-        log(f"[{p['task']} {p['agent']} seed {p['seed']}] episode {episode}/{episodes}  "
+        log(f"{prefix} episode {episode}/{episodes}  "
             f"success (last 20) {np.mean(history[-20:]):.2f}  {best_text}  "
             f"{p['elapsed']:.0f} s, ETA {eta:.0f} s", flush=True)
     return callback
@@ -346,27 +351,30 @@ def job_paths(out_dir, task, agent, seed):
     return out_dir / "checkpoints" / name, out_dir / "evals" / name
 
 
-def training_job(task, agent, seed, protocol, out_dir, retrain=False, log=print):
+def training_job(task, agent, seed, protocol, out_dir, retrain=False, log=print, label=None):
     """Train (or reuse the finished checkpoint of) one agent on one task; returns
-    (train result, True if it was trained now)."""
-    checkpoint, _ = job_paths(out_dir, task, agent, seed)
+    (train result, True if it was trained now). `label` names a variant's files."""
+    label = label or agent
+    checkpoint, _ = job_paths(out_dir, task, label, seed)
+    prefix = f"[{task} {label} seed {seed}]"
     if checkpoint.exists() and not retrain:
         try:
             result = load_training(checkpoint, protocol)
-            log(f"[{task} {agent} seed {seed}] reusing {checkpoint}", flush=True)
+            log(f"{prefix} reusing {checkpoint}", flush=True)
             return result, False
         except ValueError as err:
-            log(f"[{task} {agent} seed {seed}] {err}: training again", flush=True)
+            log(f"{prefix} {err}: training again", flush=True)
     checkpoint.parent.mkdir(parents=True, exist_ok=True)
-    result = train(task, agent, seed, protocol, progress_printer(log=log))
+    result = train(task, agent, seed, protocol, progress_printer(prefix, log=log))
     save_training(checkpoint, result, protocol)
     return result, True
 
 
-def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=print):
+def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=print, label=None):
     """Evaluate the best-check actor (records kept) and the final actor (summary only) on
     the evaluation environments; reuses the saved records unless the training is fresh."""
-    _, path = job_paths(out_dir, task, agent, seed)
+    label = label or agent
+    _, path = job_paths(out_dir, task, label, seed)
     if path.exists() and not fresh:
         return load_records(path)
     rng = np.random.default_rng(seed)
@@ -380,7 +388,7 @@ def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=prin
     path.parent.mkdir(parents=True, exist_ok=True)
     save_records(path, records, extra)
     s = summarise(records)
-    log(f"[{task} {agent} seed {seed}] evaluated: success {s['success_mean']:.3f} "
+    log(f"[{task} {label} seed {seed}] evaluated: success {s['success_mean']:.3f} "
         f"± {s['success_std']:.3f} (final checkpoint {extra['final']['success_mean']:.3f})", flush=True)
     return records, extra
 

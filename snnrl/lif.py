@@ -50,13 +50,16 @@ def encode_bernoulli(obs, timesteps, rng, dtype=np.float32):
 
 
 def encode_deterministic(obs, timesteps, dtype=np.float32):
-    """A regular train [T, B, 2 n] of exactly round(p T) spikes, spread evenly over T steps.
+    """A regular train [T, B, 2 n]: an integrate-and-fire encoder per input neuron.
 
-    Step t (1..T) fires when t p' crosses an integer, p' = round(p T) / T.
+    u_t = 1/2 + t p accumulates the probability p and the neuron fires whenever u_t
+    crosses an integer, so it fires round(p T) times, evenly spaced (PopSAN's
+    deterministic encoder, started half-way to threshold). The phase of the train
+    follows p too: T = 5 gives 14 distinct trains instead of 6 counts.
     """
-    p = np.round(split_signed(obs) * timesteps) / timesteps
+    p = split_signed(obs)
     t = np.arange(timesteps + 1).reshape((-1,) + (1,) * p.ndim)
-    crossed = np.floor(t * p + 1e-6)  # +1e-6: t p' lands on integers up to rounding
+    crossed = np.floor(0.5 + t * p + 1e-6)  # +1e-6: t p lands on halves up to rounding
     return np.diff(crossed, axis=0).astype(dtype)
 
 

@@ -73,6 +73,31 @@ def build_metrics(runs, protocol, config, wall_s):
     return metrics
 
 
+def ablation_metrics(runs, ablations):
+    """{(task, label, seed): run} of the ABLATIONS variants -> {task: {label: entry}}."""
+    out = {}
+    for label, (agent, changes) in ablations.items():
+        for task in sorted({k[0] for k in runs if k[1] == label}):
+            seeds = [runs[k] for k in sorted(runs) if k[:2] == (task, label)]
+            entry = task_metrics(seeds)
+            entry["agent"], entry["changes"] = agent, {k: str(v) for k, v in changes.items()}
+            out.setdefault(task, {})[label] = entry
+    return out
+
+
+def ablations_section(metrics):
+    rows = ["| task | variant | agent | changes | success | time (s) | per seed |",
+            "|---|---|---|---|---|---|---|"]
+    for task, entries in metrics.get("ablations", {}).items():
+        main = metrics.get(task, {})
+        for label, e in list(main.items()) + list(entries.items()):
+            changes = ", ".join(f"{k}={v}" for k, v in e.get("changes", {}).items()) or "(the main run)"
+            rows.append(f"| {task} | {label} | {e.get('agent', label)} | {changes} | "
+                        f"{pm(e['success_mean'], e['success_std'])} | {pm(e['time_mean'], e['time_std'])} | "
+                        f"{', '.join(f'{x:.2f}' for x in e['seed_success'])} |")
+    return "\n".join(rows) + "\n"
+
+
 def write_atomic(path, text):
     tmp = f"{path}.{os.getpid()}.tmp"
     with open(tmp, "w") as f:
@@ -175,6 +200,9 @@ def write_report(path, metrics, figures, command):
         "weights of the best noise-free check on the training environments during training (as "
         "Tang et al. did); \"final weights\" the weights at the end of training.", "",
         results_tables(metrics),
+        *(["## Ablations", "", "Variants trained with the same budget and seeds "
+            "(`reproduce.py --ablations`); \"plain\" is DDPG without the TD3 stabilisers.", "",
+            ablations_section(metrics)] if metrics.get("ablations") else []),
         "## Energy per action (SPEC §9)", "", energy_section(metrics),
         "## Training", "",
         f"Budget: {cfg['protocol']['episodes_per_env']} episodes per training environment "

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from snnrl.autograd import Tensor
-from snnrl.ddpg import DDPG, DDPGConfig, ReplayBuffer, soft_update
+from snnrl.ddpg import DDPG, DDPGConfig, NStep, ReplayBuffer, soft_update
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
 
@@ -52,7 +52,7 @@ def train_point(agent, episodes):
         while True:
             action = agent.act(obs, explore=True)
             next_obs, reward, terminated, truncated = env.step(action)
-            agent.observe(obs, action, reward, next_obs, terminated)
+            agent.observe(obs, action, reward, next_obs, terminated, truncated)
             obs = next_obs
             if terminated or truncated:
                 break
@@ -83,15 +83,30 @@ def test_both_agents_learn_the_point_task(kind):
 def test_replay_buffer_wraps_and_samples():
     buf = ReplayBuffer(2, 1, capacity=5)
     for i in range(7):
-        buf.add([i, i], [i], float(i), [i + 1, i + 1], i == 6)
+        buf.add([i, i], [i], float(i), [i + 1, i + 1], i == 6, 0.99)
     assert len(buf) == 5 and buf.index == 2
     np.testing.assert_array_equal(buf.rew, [5, 6, 2, 3, 4])  # 0 and 1 overwritten
     np.testing.assert_array_equal(buf.terminated, [0, 1, 0, 0, 0])
-    obs, act, rew, next_obs, term = buf.sample(1000, np.random.default_rng(0))
+    obs, act, rew, next_obs, term, discount = buf.sample(1000, np.random.default_rng(0))
     assert obs.dtype == np.float32 and obs.shape == (1000, 2) and act.shape == (1000, 1)
     assert set(rew) == {2.0, 3.0, 4.0, 5.0, 6.0}
     np.testing.assert_array_equal(next_obs[:, 0], obs[:, 0] + 1)  # rows stay together
     np.testing.assert_array_equal(act[:, 0], rew)
+
+
+def test_n_step_returns_and_episode_ends():
+    """3-step: r_t + g r_{t+1} + g^2 r_{t+2}, bootstrapped with g^3; shorter at the end."""
+    nstep, g = NStep(3, 0.5), 0.5
+    out = [nstep.push(t, 0, float(t + 1), t + 1, False, False) for t in range(4)]
+    assert out[0] == [] and out[1] == []
+    assert out[2] == [(0, 0, 1 + g * 2 + g * g * 3, 3, False, g ** 3)]
+    assert out[3] == [(1, 0, 2 + g * 3 + g * g * 4, 4, False, g ** 3)]
+    end = nstep.push(4, 0, 5.0, 5, True, False)   # terminal: flush every pending start
+    assert end == [(2, 0, 3 + g * 4 + g * g * 5, 5, True, g ** 3),
+                   (3, 0, 4 + g * 5, 5, True, g ** 2), (4, 0, 5.0, 5, True, g)]
+    assert nstep.push(0, 0, 1.0, 1, False, True) == [(0, 0, 1.0, 1, False, g)]  # truncated
+    one = NStep(1, 0.9)
+    assert one.push(0, 0, 2.0, 1, False, False) == [(0, 0, 2.0, 1, False, 0.9)]
 
 
 def test_soft_update_formula():

@@ -117,12 +117,21 @@ def test_deterministic_counts_are_exact_and_spread():
     for T in (1, 5, 10):
         spikes = encode_deterministic(obs, T)
         counts = spikes.sum(axis=0)[0]
-        expected = np.round(np.abs(obs[0]) * T)
+        expected = np.floor(np.abs(obs[0]) * T + 0.5)   # round(|x| T), halves up
         np.testing.assert_array_equal(counts[:5], np.where(obs[0] > 0, expected, 0))
         np.testing.assert_array_equal(counts[5:], np.where(obs[0] < 0, expected, 0))
         assert set(np.unique(spikes)) <= {0.0, 1.0}
-    # half the steps for p = 0.5 at T = 10: every other step
-    np.testing.assert_array_equal(encode_deterministic(np.array([[-0.5]]), 10)[:, 0, 1], [0, 1] * 5)
+    # p = 0.5 at T = 10: u_t = 1/2 + t/2 crosses an integer at every other step
+    np.testing.assert_array_equal(encode_deterministic(np.array([[-0.5]]), 10)[:, 0, 1], [1, 0] * 5)
+
+
+def test_deterministic_phase_tells_equal_counts_apart():
+    """One spike in T = 5 steps for every p in [0.1, 0.3): its timing says which p."""
+    trains = encode_deterministic(np.array([[0.11], [0.15], [0.2], [0.27]]), 5)[:, :, 0].T
+    assert np.all(trains.sum(axis=1) == 1)
+    np.testing.assert_array_equal(trains.argmax(axis=1), [4, 3, 2, 1])   # u_t = 1/2 + t p hits 1
+    levels = {tuple(encode_deterministic(np.array([[p]]), 5)[:, 0, 0]) for p in np.linspace(0, 1, 1001)}
+    assert len(levels) == 14
 
 
 def test_same_seed_same_spikes():
