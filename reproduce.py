@@ -120,7 +120,7 @@ def run_all(calls, jobs, started, label):
 def write_figures(runs, out, seeds):
     from snnrl import plots
     from snnrl.experiments import summarise
-    from snnrl.tasks import EVAL_CONFIGS
+    from snnrl.configs import EVAL_CONFIGS
     figures = []
 
     def seed_results(task, agent):

@@ -17,7 +17,8 @@ from snnrl.autograd import no_grad
 from snnrl.ddpg import DDPG, DDPGConfig, read_checkpoint, save_npz_atomic
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
-from snnrl.tasks import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter, make_env
+from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter
+from snnrl.tasks import make_env
 
 AGENTS = ("hybrid", "ddpg")
 # Variants of reach trained beside the main agents (reproduce.py --ablations):

@@ -70,13 +70,9 @@ end_to_end the box moving or turning that far while not held by both fingers, fr
 its start pose or from where it was last held (so a box carried and released at a
 new place is not a knock until something moves it again).
 
-Configurations (SPEC §7): `TRAIN_CONFIGS[task]` and `EVAL_CONFIGS[task]` are lists
-of dicts usable as reset options; `jitter(config, rng)` applies the per-trial
-variation of SPEC §2.9. Reach and end_to_end configurations have "start", "box"
-and "goal" (reach ignores the goal; it is where the chained evaluation carries the
-box); transfer starts with the box grasped at the collinear pose, so it has "box"
-and "goal" only. Without options, `reset` samples a configuration with the env's
-generator. Chained evaluation: after a reach success, `env.world.grasp()`, then
+Configurations (SPEC §7) live in `snnrl.configs`: TRAIN_CONFIGS, EVAL_CONFIGS and
+the per-trial `jitter`. Without options, `reset` samples a configuration with the
+env's generator. Chained evaluation: after a reach success, `env.world.grasp()`, then
 `transfer_env.reset(options={"world": env.world, "goal": goal})` continues in the
 same world (ValueError unless both fingers hold the box).
 """
@@ -87,8 +83,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from snnrl import world as W
-
-TASKS = ("reach", "transfer", "end_to_end")
+from snnrl.configs import TASKS, check_task, sample_config
 
 
 @dataclass(frozen=True)
@@ -157,11 +152,6 @@ def _clip(v, lo, hi):
     return lo if v < lo else hi if v > hi else v
 
 
-def _check_task(task):
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
-
-
 def _point(name, value, size, x_range=W.X_RANGE, y_range=W.Y_RANGE):
     """Validate a reset option: a tuple of size finite floats with x, y on the table."""
     try:
@@ -175,94 +165,6 @@ def _point(name, value, size, x_range=W.X_RANGE, y_range=W.Y_RANGE):
         raise ValueError(f"{name} {value!r} is off the table: x must be in {x_range}, "
                          f"y in {y_range}")
     return value
-
-
-# ---- configurations (SPEC §7, §2.9) --------------------------------------------------
-
-BOX_REGION = ((-0.40, 0.40), (0.05, 0.55))   # where configurations put the box
-GOAL_REGION = ((-0.40, 0.40), (0.05, 0.65))
-START_X = (-0.43, 0.43)                      # room for the ±10 mm start jitter
-START_Y_MAX = 0.68
-START_ABOVE = 0.10          # the grasp point starts at least this far above the box
-GOAL_MIN_DIST = 0.15        # goals at least this far from the box, m
-EVAL_SEED = 20230207        # evaluation environments are sampled once from this seed
-EVAL_SEPARATION = 0.05      # evaluation boxes at least this far from training boxes, m
-
-TRAIN_CONFIGS = {
-    # two starts at opposite table edges, boxes A and B in the lower half (SPEC §7)
-    "reach": [
-        {"start": (-0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
-        {"start": (0.40, 0.65), "box": (-0.15, 0.25, 0.0), "goal": (0.25, 0.45)},
-    ],
-    # four box / goal pairs, crossing the table
-    "transfer": [
-        {"box": (-0.30, 0.15, 0.0), "goal": (0.25, 0.50)},
-        {"box": (0.30, 0.15, 0.0), "goal": (-0.25, 0.50)},
-        {"box": (-0.25, 0.50, 0.0), "goal": (0.30, 0.20)},
-        {"box": (0.25, 0.50, 0.0), "goal": (-0.30, 0.20)},
-    ],
-    "end_to_end": [
-        {"start": (-0.40, 0.65), "box": (-0.15, 0.20, 0.0), "goal": (0.25, 0.45)},
-        {"start": (0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
-        {"start": (-0.40, 0.65), "box": (0.20, 0.35, 0.0), "goal": (-0.20, 0.10)},
-        {"start": (0.40, 0.65), "box": (-0.20, 0.35, 0.0), "goal": (0.20, 0.10)},
-    ],
-}
-
-
-def sample_config(task, rng, **fixed):
-    """A random configuration for task over the reachable workspace; keys in fixed
-    ("start", "box", "goal") are kept. Box yaw is 0: yaw varies through `jitter`."""
-    _check_task(task)
-    (bx0, bx1), (by0, by1) = BOX_REGION
-    box = fixed.get("box") or (_mm(rng.uniform(bx0, bx1)), _mm(rng.uniform(by0, by1)), 0.0)
-    config = {"box": tuple(float(v) for v in box)}
-    if task != "transfer":
-        # the gripper starts above the box with room for the fingers (SPEC §7)
-        y_lo = min(config["box"][1] + START_ABOVE, START_Y_MAX)
-        start = fixed.get("start") or (_mm(rng.uniform(*START_X)), _mm(rng.uniform(y_lo, START_Y_MAX)))
-        config["start"] = tuple(float(v) for v in start)
-    goal = fixed.get("goal")
-    while goal is None:
-        goal = (_mm(rng.uniform(*GOAL_REGION[0])), _mm(rng.uniform(*GOAL_REGION[1])))
-        if math.dist(goal, config["box"][:2]) < GOAL_MIN_DIST:
-            goal = None
-    config["goal"] = tuple(float(v) for v in goal)
-    return {key: config[key] for key in ("start", "box", "goal") if key in config}
-
-
-def _mm(v):
-    """Sampled coordinates are whole millimetres, so configurations print readably."""
-    return round(float(v), 3)
-
-
-def _sample_eval(task, n=10):
-    """n evaluation configurations from EVAL_SEED, disjoint from the training ones."""
-    rng = np.random.default_rng([EVAL_SEED, TASKS.index(task)])
-    train_boxes = [c["box"][:2] for c in TRAIN_CONFIGS[task]]
-    configs = []
-    while len(configs) < n:
-        config = sample_config(task, rng)
-        if min(math.dist(config["box"][:2], b) for b in train_boxes) >= EVAL_SEPARATION:
-            configs.append(config)
-    return configs
-
-
-EVAL_CONFIGS = {task: _sample_eval(task) for task in TASKS}
-
-
-def jitter(config, rng):
-    """Per-trial variation (SPEC §2.9): the gripper start by U(±10 mm) per axis, the box
-    by U(±5 mm) per axis and U(±0.05 rad) in yaw; the goal is kept. Returns a new dict."""
-    out = dict(config)
-    if "start" in config:
-        x, y = config["start"]
-        out["start"] = (_clip(x + rng.uniform(-0.01, 0.01), *W.X_RANGE),
-                        _clip(y + rng.uniform(-0.01, 0.01), *W.Y_RANGE))
-    x, y, yaw = config["box"]
-    out["box"] = (x + rng.uniform(-0.005, 0.005), y + rng.uniform(-0.005, 0.005),
-                  yaw + rng.uniform(-0.05, 0.05))
-    return out
 
 
 # ---- observation helpers ---------------------------------------------------------------
@@ -554,7 +456,7 @@ ENVS = {"reach": ReachEnv, "transfer": TransferEnv, "end_to_end": EndToEndEnv}
 def make_env(task, seed=None, **config):
     """The environment for task ("reach", "transfer", "end_to_end"). config may set any
     RewardConfig field (e.g. R_goal=50) and max_episode_steps."""
-    _check_task(task)
+    check_task(task)
     reward_keys = {f.name for f in fields(RewardConfig)}
     unknown = set(config) - reward_keys - {"max_episode_steps"}
     if unknown:

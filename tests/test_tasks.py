@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from snnrl.tasks import (EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, RewardConfig, jitter,
-                         make_env, sample_config)
+from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter, sample_config
+from snnrl.tasks import RewardConfig, make_env
 
 INFO_KEYS = {"gripper_xy", "box_xy", "box_angle", "goal_xy", "opening", "contact",
              "collinear", "success", "event", "time"}
