@@ -7,6 +7,7 @@ deep critic: classical DDPG). Both are trained by the same `DDPG` class with the
 settings; only the actor differs.
 """
 
+import hashlib
 import json
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -162,6 +163,15 @@ def snapshot(actor):
     return {k: t.data.copy() for k, t in actor.state_dict().items()}
 
 
+def digest(state):
+    """A short fingerprint of a snapshot's weights: evaluation records name the actor."""
+    h = hashlib.sha256()
+    for key in sorted(state):
+        h.update(key.encode())
+        h.update(np.ascontiguousarray(state[key]).tobytes())
+    return h.hexdigest()[:16]
+
+
 def check_training_envs(task, learner, trials, rng):
     """Noise-free success rate on the training environments, `trials` jittered runs each."""
     options = [jitter(config, rng) for config in TRAIN_CONFIGS[task] for _ in range(trials)]
@@ -285,10 +295,21 @@ def save_training(path, result, protocol):
     save_npz_atomic(path, arrays)
 
 
+def training_settings(protocol_dict, task):
+    """What shapes a training run of task: the protocol without the evaluation's trials
+    and with only this task's update_every (so changing those does not void the others)."""
+    d = json.loads(json.dumps(protocol_dict))   # tuples -> lists, as read back from a header
+    d.pop("eval_trials", None)
+    d["update_every"] = d["update_every"][task]
+    return d
+
+
 def load_training(path, protocol):
-    """train()'s result from save_training(); ValueError if made with another protocol."""
+    """train()'s result from save_training(); ValueError if made with other settings."""
     header, arrays = read_checkpoint(path)
-    if header.get("protocol") != json.loads(json.dumps(protocol.to_dict())):
+    task = header.get("meta", {}).get("task")
+    if task not in TASKS or "protocol" not in header or \
+            training_settings(header["protocol"], task) != training_settings(protocol.to_dict(), task):
         raise ValueError(f"{path} was trained with other settings")
     result = dict(header["meta"])
     for part in ("best", "final"):
@@ -373,17 +394,21 @@ def training_job(task, agent, seed, protocol, out_dir, retrain=False, log=print,
 
 def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=print, label=None):
     """Evaluate the best-check actor (records kept) and the final actor (summary only) on
-    the evaluation environments; reuses the saved records unless the training is fresh."""
+    the evaluation environments; reuses saved records of the same actor and trials unless
+    the training is fresh."""
     label = label or agent
     _, path = job_paths(out_dir, task, label, seed)
+    key = {"trials": protocol.trials(task), "actor": digest(result["best_actor"])}
     if path.exists() and not fresh:
-        return load_records(path)
+        records, extra = load_records(path)
+        if all(extra.get(k) == v for k, v in key.items()):
+            return records, extra
     rng = np.random.default_rng(seed)
     tally = SpikeTally()
     best = load_actor(task, agent, result["best_actor"], protocol, rng)
-    records = evaluate(task, best, protocol.trials(task), seed, tally=tally)
+    records = evaluate(task, best, key["trials"], seed, tally=tally)
     final = load_actor(task, agent, result["final_actor"], protocol, rng)
-    extra = {"final": summarise(evaluate(task, final, protocol.trials(task), seed)),
+    extra = {**key, "final": summarise(evaluate(task, final, key["trials"], seed)),
              "spikes_per_action": [s.tolist() for s in tally.per_action()] if tally.sums else None,
              "actions": tally.actions}
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -397,13 +422,17 @@ def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=prin
 def chained_job(agent, seed, protocol, out_dir, reach, transfer, fresh, log=print):
     """The chained evaluation of one (agent, seed) from its reach and transfer actors."""
     _, path = job_paths(out_dir, "chained", agent, seed)
+    key = {"trials": protocol.trials("end_to_end"),
+           "actors": [digest(reach["best_actor"]), digest(transfer["best_actor"])]}
     if path.exists() and not fresh:
-        return load_records(path)
+        records, extra = load_records(path)
+        if all(extra.get(k) == v for k, v in key.items()):
+            return records, extra
     rng = np.random.default_rng(seed)
     reach_actor = load_actor("reach", agent, reach["best_actor"], protocol, rng)
     transfer_actor = load_actor("transfer", agent, transfer["best_actor"], protocol, rng)
-    records = evaluate_chained(reach_actor, transfer_actor, protocol.trials("end_to_end"), seed)
+    records = evaluate_chained(reach_actor, transfer_actor, key["trials"], seed)
     path.parent.mkdir(parents=True, exist_ok=True)
-    save_records(path, records, {})
+    save_records(path, records, key)
     log(f"[chained {agent} seed {seed}] evaluated: success {summarise(records)['success_mean']:.3f}", flush=True)
-    return records, {}
+    return records, key

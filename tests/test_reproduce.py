@@ -75,6 +75,25 @@ def test_same_seed_same_metrics_and_resume(first_run, tmp_path):
     assert "reusing" in resumed.stdout and "episode 1/2" not in resumed.stdout
     resumed_metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert resumed_metrics["reach"]["hybrid"]["per_env_success"] == second["reach"]["hybrid"]["per_env_success"]
+    # more evaluation trials: the trainings are reused, the evaluations are run again
+    more = reproduce(*TINY, "--trials", "2", "--out", str(tmp_path), "--only", "reach")
+    assert more.returncode == 0, more.stderr[-3000:]
+    assert "reusing" in more.stdout and "episode 1/2" not in more.stdout
+    assert "[reach hybrid seed 0] evaluated" in more.stdout
+
+
+def test_training_settings_ignore_what_does_not_shape_the_training():
+    from dataclasses import replace
+
+    from snnrl.ddpg import DDPGConfig
+    from snnrl.experiments import Protocol, training_settings
+    base = Protocol()
+    other_eval = replace(base, eval_trials={"reach": 3, "transfer": 3, "end_to_end": 3},
+                         update_every={"reach": 1, "transfer": 1, "end_to_end": 16})
+    assert training_settings(other_eval.to_dict(), "reach") == training_settings(base.to_dict(), "reach")
+    assert training_settings(other_eval.to_dict(), "end_to_end") != training_settings(base.to_dict(), "end_to_end")
+    other_lr = replace(base, ddpg=DDPGConfig(actor_lr=1e-3))
+    assert training_settings(other_lr.to_dict(), "reach") != training_settings(base.to_dict(), "reach")
 
 
 @pytest.mark.parametrize("flags, message", [
