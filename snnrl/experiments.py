@@ -44,12 +44,15 @@ class Protocol:
     encoding:         spiking actor's input encoding (SPEC §6: "deterministic" by default).
     decoding:         spiking actor's output decoding: "population" (PopSAN's 10 neurons per
                       action and a learned readout; measured: rate decoding, Tang et al.'s,
-                      hovers above the box and times out, see REPORT.md's ablations).
+                      hovers above the box and times out; `reproduce.py --ablations`).
     select_every:     episodes between noise-free checks on the training environments;
                       the best check's weights are the evaluated checkpoint (SPEC §6).
     select_trials:    trials per training environment in each check.
-    update_every:     environment steps per gradient update, per task (end_to_end's
-                      failing episodes run 400 steps: fewer updates keep it in budget).
+    update_every:     environment steps per gradient update, per task. end_to_end's
+                      failing episodes run to the 400-step limit, so 400 episodes are up
+                      to 160k steps; one update per 16 steps keeps the full run within
+                      30 min on 2 cores. Measured: with one per 4 steps (4x the updates)
+                      both agents also succeed in 0 of 500 evaluation trials, 3 seeds.
     ddpg:             the DDPG hyperparameters, the same for both agents.
     """
 
@@ -61,7 +64,7 @@ class Protocol:
     decoding: str = "population"
     select_every: int = 10
     select_trials: int = 3
-    update_every: dict = field(default_factory=lambda: {"reach": 1, "transfer": 1, "end_to_end": 4})
+    update_every: dict = field(default_factory=lambda: {"reach": 1, "transfer": 1, "end_to_end": 16})
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
 
     def trials(self, task):

@@ -89,7 +89,7 @@ def test_training_settings_ignore_what_does_not_shape_the_training():
     from snnrl.experiments import Protocol, training_settings
     base = Protocol()
     other_eval = replace(base, eval_trials={"reach": 3, "transfer": 3, "end_to_end": 3},
-                         update_every={"reach": 1, "transfer": 1, "end_to_end": 16})
+                         update_every={"reach": 1, "transfer": 1, "end_to_end": 32})
     assert training_settings(other_eval.to_dict(), "reach") == training_settings(base.to_dict(), "reach")
     assert training_settings(other_eval.to_dict(), "end_to_end") != training_settings(base.to_dict(), "end_to_end")
     other_lr = replace(base, ddpg=DDPGConfig(actor_lr=1e-3))
