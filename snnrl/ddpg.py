@@ -25,7 +25,11 @@ from snnrl.optim import Adam
 class DDPGConfig:
     """Hyperparameters. Departures from Tang et al. 2020 / the paper are marked (*).
 
-    gamma:            discount factor (Tang et al.: 0.99).
+    gamma:            discount factor (*: Tang et al. 0.99; a horizon of ~20 steps, and
+                      reach succeeds in ~25). Measured on reach, hybrid, evaluation
+                      success on tuning seeds 3-5 (the report uses 0-2): 0.99 -> 0.00,
+                      0.27 (seeds 3, 4); 0.95 -> 0.94, 0.70, 0.86. (The reach shaping's
+                      own gamma, tasks.RewardConfig.gamma, stays 0.99.)
     tau:              soft target update rate (*: Tang et al. 0.01; 0.005 as TD3).
     actor_lr:         Adam step size of the actor (*: Tang et al. 1e-5, too slow for 20k steps).
     critic_lr:        Adam step size of the critic (*: Tang et al. 1e-4).
@@ -47,7 +51,7 @@ class DDPGConfig:
                       from s_{t+n} with gamma^n (Sutton & Barto §7.1; 1 = Lillicrap et al.).
     """
 
-    gamma: float = 0.99
+    gamma: float = 0.95
     tau: float = 0.005
     actor_lr: float = 1e-4
     critic_lr: float = 3e-4

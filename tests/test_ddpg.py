@@ -150,7 +150,7 @@ def test_no_bootstrap_through_a_terminal_transition():
     q, q_next, loss = td_target_of(terminated=1.0)
     np.testing.assert_allclose(loss, (q - 1.0) ** 2, rtol=1e-5)               # y = r
     q, q_next, loss = td_target_of(terminated=0.0)
-    np.testing.assert_allclose(loss, (q - (1.0 + 0.99 * q_next)) ** 2, rtol=1e-5)  # y = r + gamma Q'
+    np.testing.assert_allclose(loss, (q - (1.0 + DDPGConfig().gamma * q_next)) ** 2, rtol=1e-5)  # y = r + gamma Q'
 
 
 @pytest.mark.parametrize("kind", ["ddpg", "hybrid"])
