@@ -4,8 +4,11 @@ critic; Tang et al. 2020, the paper §3) and classical DDPG (deep actor, deep cr
 Only the actor differs; the critic, the replay buffer, the targets and the losses are
 the same. The actor minimises L = -Q(s, mu(s)) (Eq. 1); the critic minimises the
 squared TD error (§3). Four documented options, TD3's stabilisers (Fujimoto et al.
-2018) and a pre-activation penalty, are on by default because plain DDPG did not
-learn reach within the paper's budget (SPEC §6); `DDPGConfig.plain()` switches them off.
+2018) and a pre-activation penalty, are on by default because plain DDPG with the deep
+actor did not learn reach within the paper's budget (SPEC §6; `reproduce.py --ablations`,
+seeds 0-2: 0.10 plain, 0.62 stabilised). For the spiking actor they made no measurable
+difference (0.78 plain, 0.72 stabilised); they stay on so both agents share one setting.
+`DDPGConfig.plain()` switches them off.
 """
 
 import copy

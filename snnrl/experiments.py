@@ -41,10 +41,12 @@ class Protocol:
     eval_trials:      trials per evaluation environment; None = the paper's (reach 50, transfer 17).
     actor_hidden:     hidden widths of either actor (SPEC §5; Tang et al. 256-256-256).
     timesteps:        spiking actor's T (Tang et al.: 5).
-    encoding:         spiking actor's input encoding (SPEC §6: "deterministic" by default).
+    encoding:         spiking actor's input encoding (SPEC §6: "deterministic" by default;
+                      `reproduce.py --ablations`, reach, seeds 0-2: Bernoulli 0.82,
+                      deterministic 0.72, a difference within the spread over seeds).
     decoding:         spiking actor's output decoding: "population" (PopSAN's 10 neurons per
-                      action and a learned readout; measured: rate decoding, Tang et al.'s,
-                      hovers above the box and times out; `reproduce.py --ablations`).
+                      action and a learned readout). Tang et al.'s rate decoding mostly
+                      hovers above the box and times out (ablations: 0.28 on reach).
     select_every:     episodes between noise-free checks on the training environments;
                       the best check's weights are the evaluated checkpoint (SPEC §6).
     select_trials:    trials per training environment in each check.
