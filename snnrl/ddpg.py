@@ -24,6 +24,10 @@ from snnrl.nets import MLP
 from snnrl.optim import Adam
 
 
+# The four options that make TD3 of DDPG, switched off (`DDPGConfig.plain()`).
+PLAIN = dict(twin_critics=False, target_noise=0.0, policy_delay=1, preact_penalty=0.0)
+
+
 @dataclass
 class DDPGConfig:
     """Hyperparameters. Departures from Tang et al. 2020 / the paper are marked (*).
@@ -77,8 +81,7 @@ class DDPGConfig:
     @classmethod
     def plain(cls, **overrides):
         """Lillicrap et al.'s DDPG: one critic, no target smoothing, no delay, no penalty."""
-        settings = dict(twin_critics=False, target_noise=0.0, policy_delay=1, preact_penalty=0.0)
-        return cls(**{**settings, **overrides})
+        return cls(**{**PLAIN, **overrides})
 
     def to_dict(self):
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

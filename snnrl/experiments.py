@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from snnrl.autograd import no_grad
-from snnrl.ddpg import DDPG, DDPGConfig, read_checkpoint, save_npz_atomic
+from snnrl.ddpg import DDPG, PLAIN, DDPGConfig, read_checkpoint, save_npz_atomic
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
 from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter
@@ -23,7 +23,7 @@ from snnrl.tasks import make_env
 
 AGENTS = ("hybrid", "ddpg")
 # Variants of reach trained beside the main agents (reproduce.py --ablations):
-# label -> (agent, Protocol fields to change); "plain" swaps in DDPGConfig.plain().
+# label -> (agent, Protocol fields to change); "plain" switches off ddpg.PLAIN's options.
 ABLATIONS = {
     "hybrid-rate": ("hybrid", {"decoding": "rate"}),          # Tang et al.'s rate decoding
     "hybrid-bernoulli": ("hybrid", {"encoding": "bernoulli"}),  # Tang et al.'s input spikes
@@ -82,9 +82,7 @@ def ablation_protocol(protocol, changes):
     """`protocol` with an ablation's changes (ABLATIONS)."""
     changes = dict(changes)
     if changes.pop("plain", False):
-        kept = {k: v for k, v in asdict(protocol.ddpg).items()
-                if k not in ("twin_critics", "target_noise", "policy_delay", "preact_penalty")}
-        changes["ddpg"] = DDPGConfig.plain(**kept)
+        changes["ddpg"] = replace(protocol.ddpg, **PLAIN)
     return replace(protocol, **changes)
 
 

@@ -53,8 +53,8 @@ def encode_deterministic(obs, timesteps, dtype=np.float32):
     """A regular train [T, B, 2 n]: an integrate-and-fire encoder per input neuron.
 
     u_t = 1/2 + t p accumulates the probability p and the neuron fires whenever u_t
-    crosses an integer, so it fires round(p T) times, evenly spaced (PopSAN's
-    deterministic encoder, started half-way to threshold). The phase of the train
+    crosses an integer, so it fires floor(p T + 1/2) times (round, halves up), evenly
+    spaced (PopSAN's deterministic encoder, started half-way to threshold). The phase of the train
     follows p too: T = 5 gives 14 distinct trains instead of 6 counts.
     """
     p = split_signed(obs)
