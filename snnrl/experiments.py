@@ -19,7 +19,7 @@ from snnrl.ddpg import DDPG, PLAIN, DDPGConfig, read_checkpoint, save_npz_atomic
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
 from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter
-from snnrl.tasks import make_env
+from snnrl.tasks import env_settings, make_env
 
 AGENTS = ("hybrid", "ddpg")
 # Variants of reach trained beside the main agents (reproduce.py --ablations):
@@ -294,7 +294,8 @@ def save_training(path, result, protocol):
     arrays = {f"best/{k}": v for k, v in result["best_actor"].items()}
     arrays.update({f"final/{k}": v for k, v in result["final_actor"].items()})
     meta = {k: v for k, v in result.items() if k not in ("best_actor", "final_actor")}
-    arrays["header"] = np.array(json.dumps({"meta": meta, "protocol": protocol.to_dict()}))
+    arrays["header"] = np.array(json.dumps({"meta": meta, "protocol": protocol.to_dict(),
+                                            "env": env_settings(result["task"])}))
     save_npz_atomic(path, arrays)
 
 
@@ -312,7 +313,8 @@ def load_training(path, protocol):
     header, arrays = read_checkpoint(path)
     task = header.get("meta", {}).get("task")
     if task not in TASKS or "protocol" not in header or \
-            training_settings(header["protocol"], task) != training_settings(protocol.to_dict(), task):
+            training_settings(header["protocol"], task) != training_settings(protocol.to_dict(), task) or \
+            header.get("env") != json.loads(json.dumps(env_settings(task))):
         raise ValueError(f"{path} was trained with other settings")
     result = dict(header["meta"])
     for part in ("best", "final"):

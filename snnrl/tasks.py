@@ -28,7 +28,7 @@ near the grasp pose and still tells 10 cm from 50 cm:
 |            |     |                          | centre's distance from the fingertip    |
 |            |     |                          | line, in units of the collinear band    |
 |            | 5,6 | u_x, u_y (gripper)       | vel                                     |
-|            | 7,8 | b_x, b_y                 | pos_x, pos_y                            |
+|            | 7,8 | b_x, b_y                 | REACH_BOX_GAIN (0.2) x pos_x, pos_y     |
 | transfer   | 0   | D = abs(G - g)           | dist                                    |
 | (Eq. 4)    | 1   | Dir, g -> G              | angle                                   |
 |            | 2,3 | u_x, u_y                 | vel                                     |
@@ -78,7 +78,7 @@ same world (ValueError unless both fingers hold the box).
 """
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
@@ -174,6 +174,16 @@ DIST_FULL = 1.0                                  # m, distance mapped to 1
 _LOG_FULL = math.log1p(DIST_FULL / DIST_KNEE)
 POS_X_SCALE = 0.45                               # m
 POS_Y_CENTRE, POS_Y_SCALE = 0.35, 0.35           # m
+# Reach observes the box's absolute position (Eq. 3, obs 7, 8) at a fifth of the range
+# of the relative terms (an observation scaling, not a change of Eq. 3's state). Trained
+# on two configurations only (§4.2), the policy otherwise leans on it as a switch between
+# two memorised paths. Measured, hybrid, best check, tuning seeds 3-8 (the report uses
+# 0-2) on 30 validation configurations drawn apart from the evaluation ones, 5 trials
+# each: gain 1 -> 0.93, 0.88, 0.94, 1.00, 0.83, 0.37 (mean 0.83); gain 0.2 -> 0.66, 1.00,
+# 1.00, 1.00, 1.00, 0.87 (mean 0.92). The failures left are seeds whose training
+# collapses into timeouts and starts low beside the box (descending first, then
+# striking the box from the side).
+REACH_BOX_GAIN = 0.2
 
 
 def _dist(d):
@@ -346,7 +356,8 @@ class ReachEnv(GantryEnv):
         vx, vy = w.velocity
         return np.array([_dist(dx), _sign(bx - gx), _dist(dy), _sign(by - gy),   # Eq. 3
                          math.tanh(line_dist / self.rewards.collinear_band),
-                         _vel(vx), _vel(vy), _pos_x(bx), _pos_y(by)], dtype=np.float32)
+                         _vel(vx), _vel(vy),
+                         REACH_BOX_GAIN * _pos_x(bx), REACH_BOX_GAIN * _pos_y(by)], dtype=np.float32)
 
 
 class TransferEnv(GantryEnv):
@@ -448,6 +459,14 @@ class EndToEndEnv(GantryEnv):
         return np.array([_dist(r_dis), math.atan2(by - gy, bx - gx) / math.pi,    # Eq. 5
                          _dist(b_dis), math.atan2(self.goal[1] - by, self.goal[0] - bx) / math.pi,
                          _pos_x(gx), _pos_y(gy), _vel(w.velocity[1])], dtype=np.float32)
+
+
+def env_settings(task):
+    """What shapes an env of task besides the code: reward constants, time limit and the
+    reach box gain. Training checkpoints record it, so one made under others is not resumed."""
+    check_task(task)
+    return {"rewards": asdict(RewardConfig()), "max_episode_steps": MAX_EPISODE_STEPS[task],
+            "reach_box_gain": REACH_BOX_GAIN}
 
 
 ENVS = {"reach": ReachEnv, "transfer": TransferEnv, "end_to_end": EndToEndEnv}

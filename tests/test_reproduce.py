@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,6 +95,19 @@ def test_training_settings_ignore_what_does_not_shape_the_training():
     assert training_settings(other_eval.to_dict(), "end_to_end") != training_settings(base.to_dict(), "end_to_end")
     other_lr = replace(base, ddpg=DDPGConfig(actor_lr=1e-3))
     assert training_settings(other_lr.to_dict(), "reach") != training_settings(base.to_dict(), "reach")
+
+
+def test_a_checkpoint_made_under_other_env_settings_is_not_resumed(tmp_path, monkeypatch):
+    from snnrl import tasks
+    from snnrl.experiments import Protocol, load_training, save_training
+    state = {"w": np.zeros(2, np.float32)}
+    result = {"task": "reach", "agent": "hybrid", "seed": 0, "best_actor": state, "final_actor": state}
+    path = tmp_path / "reach-hybrid-seed0.npz"
+    save_training(path, result, Protocol())
+    assert load_training(path, Protocol())["best_actor"]["w"].shape == (2,)
+    monkeypatch.setattr(tasks, "REACH_BOX_GAIN", 1.0)   # e.g. a checkpoint from before the gain
+    with pytest.raises(ValueError, match="trained with other settings"):
+        load_training(path, Protocol())
 
 
 @pytest.mark.parametrize("flags, message", [

@@ -296,6 +296,21 @@ def test_reach_corridor_below_the_box_centre_pays_no_potential():
     assert reward == R.am_x * (dx0 - dx1) + R.am_y * (dy0 - dy1) + (R.gamma * phi1 - phi0)
 
 
+def test_reach_observation_is_eq3_with_the_documented_scaling():
+    env = make_env("reach")
+    obs, info = env.reset(options={"start": (-0.2, 0.5), "box": (0.1, 0.2, 0.0)})
+    assert info["gripper_xy"] == pytest.approx((-0.2, 0.5), abs=1e-9)
+
+    def dist(d):   # the log compression of the tasks docstring
+        return min(1.0, math.log1p(d / 0.003) / math.log1p(1.0 / 0.003))
+
+    expected = [dist(0.3), 1.0, dist(0.3), -1.0,          # D_x, Dir_x, D_y, Dir_y (Eq. 3)
+                math.tanh(0.3 / R.collinear_band),          # c: box centre 0.3 m off the line
+                0.0, 0.0,                                   # u_x, u_y at rest
+                0.2 * 0.1 / 0.45, 0.2 * (0.2 - 0.35) / 0.35]  # b_x, b_y at REACH_BOX_GAIN 0.2
+    np.testing.assert_allclose(obs, expected, atol=1e-6)
+
+
 def test_transfer_reward_is_algorithm_2():
     env = make_env("transfer")
     _, info = env.reset(options={"box": (0.0, 0.3, 0.0), "goal": (0.2, 0.3)})
