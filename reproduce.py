@@ -190,7 +190,9 @@ def main(argv=None):
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
     from snnrl import report
+    from snnrl.configs import TASKS
     from snnrl.experiments import ABLATIONS, AGENTS, ablation_protocol
+    from snnrl.tasks import env_settings
 
     started = time.time()
     protocol = make_protocol(args)
@@ -219,7 +221,8 @@ def main(argv=None):
         grouped.setdefault((task, agent), []).append(run)
     command = "python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)
     config = {"command": command.strip(), "quick": args.quick, "seeds": seeds, "only": list(args.only),
-              "jobs": args.jobs, "ablations": args.ablations, "protocol": protocol.to_dict()}
+              "jobs": args.jobs, "ablations": args.ablations, "protocol": protocol.to_dict(),
+              "env": {task: env_settings(task) for task in TASKS}}
     metrics = report.build_metrics(grouped, protocol, config, time.time() - started)
     if ablations:
         metrics["ablations"] = report.ablation_metrics(ablations, ABLATIONS)

@@ -52,6 +52,8 @@ def test_every_output_is_written(first_run):
 def test_metrics_layout(first_run):
     metrics = json.loads((first_run[0] / "metrics.json").read_text())
     assert isinstance(metrics["wall_s"], float) and metrics["config"]["seeds"] == [0]
+    from snnrl.tasks import env_settings   # the env settings the run trained under
+    assert metrics["config"]["env"]["reach"] == json.loads(json.dumps(env_settings("reach")))
     for task in ("reach", "transfer", "end_to_end", "chained"):
         for agent in ("hybrid", "ddpg"):
             entry = metrics[task][agent]
