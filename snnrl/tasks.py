@@ -175,14 +175,14 @@ _LOG_FULL = math.log1p(DIST_FULL / DIST_KNEE)
 POS_X_SCALE = 0.45                               # m
 POS_Y_CENTRE, POS_Y_SCALE = 0.35, 0.35           # m
 # Reach observes the box's absolute position (Eq. 3, obs 7, 8) at a fifth of the range
-# of the relative terms (an observation scaling, not a change of Eq. 3's state). Trained
-# on two configurations only (§4.2), the policy otherwise leans on it as a switch between
-# two memorised paths. Measured, hybrid, best check, tuning seeds 3-8 (the report uses
-# 0-2) on 30 validation configurations drawn apart from the evaluation ones, 5 trials
-# each: gain 1 -> 0.93, 0.88, 0.94, 1.00, 0.83, 0.37 (mean 0.83); gain 0.2 -> 0.66, 1.00,
-# 1.00, 1.00, 1.00, 0.87 (mean 0.92). The failures left are seeds whose training
-# collapses into timeouts and starts low beside the box (descending first, then
-# striking the box from the side).
+# of the relative terms (an observation scaling; Eq. 3's state is unchanged). Trained on
+# two configurations only (§4.2), the policy otherwise uses it as a switch between two
+# memorised paths, and where the gripper starts low beside the box it descends first and
+# strikes the box from the side. Measured, hybrid, best check, tuning seeds 3-8 on 30
+# validation configurations apart from the evaluation ones, 5 trials each: gain 1 ->
+# 0.93, 0.88, 0.94, 1.00, 0.83, 0.37 (mean 0.83); gain 0.2 -> 0.66, 1.00, 1.00, 1.00,
+# 1.00, 0.87 (mean 0.92; the low seeds are trainings that collapse into timeouts).
+# The default run (seeds 0-2, evaluation environments) moved from 0.724 to 0.856.
 REACH_BOX_GAIN = 0.2
 
 
@@ -462,11 +462,13 @@ class EndToEndEnv(GantryEnv):
 
 
 def env_settings(task):
-    """What shapes an env of task besides the code: reward constants, time limit and the
-    reach box gain. Training checkpoints record it, so one made under others is not resumed."""
+    """What shapes an env of task besides the code: reward constants, time limit and (reach)
+    the box gain. Training checkpoints record it, so one made under others is not resumed."""
     check_task(task)
-    return {"rewards": asdict(RewardConfig()), "max_episode_steps": MAX_EPISODE_STEPS[task],
-            "reach_box_gain": REACH_BOX_GAIN}
+    settings = {"rewards": asdict(RewardConfig()), "max_episode_steps": MAX_EPISODE_STEPS[task]}
+    if task == "reach":
+        settings["reach_box_gain"] = REACH_BOX_GAIN
+    return settings
 
 
 ENVS = {"reach": ReachEnv, "transfer": TransferEnv, "end_to_end": EndToEndEnv}
