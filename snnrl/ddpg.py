@@ -6,8 +6,10 @@ the same. The actor minimises L = -Q(s, mu(s)) (Eq. 1); the critic minimises the
 squared TD error (§3). Four documented options, TD3's stabilisers (Fujimoto et al.
 2018) and a pre-activation penalty, are on by default because plain DDPG with the deep
 actor did not learn reach within the paper's budget (SPEC §6; `reproduce.py --ablations`,
-seeds 0-2: 0.10 plain, 0.62 stabilised). For the spiking actor they made no measurable
-difference (0.78 plain, 0.72 stabilised); they stay on so both agents share one setting.
+seeds 0-2: 0.64 plain, 0.83 stabilised; 0.10 and 0.62 with the reach box gain of 1). For
+the spiking actor the ablation favours plain (0.99 against 0.86 on seeds 0-2; 0.78 and
+0.72 with gain 1), but tuning seeds 3-8 do not (30 validation configurations: 0.71 plain,
+3 of 6 trainings collapsing into timeouts, against 0.92); they stay on for both agents.
 `DDPGConfig.plain()` switches them off.
 """
 

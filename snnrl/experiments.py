@@ -42,11 +42,12 @@ class Protocol:
     actor_hidden:     hidden widths of either actor (SPEC §5; Tang et al. 256-256-256).
     timesteps:        spiking actor's T (Tang et al.: 5).
     encoding:         spiking actor's input encoding (SPEC §6: "deterministic" by default;
-                      `reproduce.py --ablations`, reach, seeds 0-2: Bernoulli 0.82,
-                      deterministic 0.72, a difference within the spread over seeds).
+                      `reproduce.py --ablations`, reach, seeds 0-2: Bernoulli 0.78,
+                      deterministic 0.86; with the reach box gain of 1: 0.82 and 0.72,
+                      so a difference within the spread over seeds).
     decoding:         spiking actor's output decoding: "population" (PopSAN's 10 neurons per
                       action and a learned readout). Tang et al.'s rate decoding mostly
-                      hovers above the box and times out (ablations: 0.28 on reach).
+                      hovers above the box and times out (ablations: 0.49 on reach).
     select_every:     episodes between noise-free checks on the training environments;
                       the best check's weights are the evaluated checkpoint (SPEC §6).
     select_trials:    trials per training environment in each check.
