@@ -103,13 +103,16 @@ def test_a_checkpoint_made_under_other_env_settings_is_not_resumed(tmp_path, mon
     from snnrl import tasks
     from snnrl.experiments import Protocol, load_training, save_training
     state = {"w": np.zeros(2, np.float32)}
-    result = {"task": "reach", "agent": "hybrid", "seed": 0, "best_actor": state, "final_actor": state}
-    path = tmp_path / "reach-hybrid-seed0.npz"
-    save_training(path, result, Protocol())
-    assert load_training(path, Protocol())["best_actor"]["w"].shape == (2,)
+    paths = {}
+    for task in ("reach", "transfer"):
+        result = {"task": task, "agent": "hybrid", "seed": 0, "best_actor": state, "final_actor": state}
+        paths[task] = tmp_path / f"{task}-hybrid-seed0.npz"
+        save_training(paths[task], result, Protocol())
+        assert load_training(paths[task], Protocol())["best_actor"]["w"].shape == (2,)
     monkeypatch.setattr(tasks, "REACH_BOX_GAIN", 1.0)   # e.g. a checkpoint from before the gain
     with pytest.raises(ValueError, match="trained with other settings"):
-        load_training(path, Protocol())
+        load_training(paths["reach"], Protocol())
+    load_training(paths["transfer"], Protocol())        # transfer does not observe the gain
 
 
 @pytest.mark.parametrize("flags, message", [
