@@ -49,6 +49,10 @@ class DDPGConfig:
     noise_start:      std of the Gaussian exploration noise added to actions at step 0 (*).
     noise_end:        ... decayed linearly to this value at `noise_decay_steps` (*).
     noise_decay_steps: length of that linear decay, in environment steps.
+    noise_theta:      0 = independent Gaussian noise per step; in (0, 1], temporally
+                      correlated noise, an AR(1) (a discretised Ornstein-Uhlenbeck process,
+                      Lillicrap et al.) x <- (1 - theta) x + sqrt(1 - (1 - theta)^2) N(0, 1),
+                      reset each episode, scaled by the std above (so the std means the same).
     twin_critics:     two critics, the target is the smaller estimate (TD3) (*).
     target_noise:     std of clipped noise on the target action (TD3 smoothing); 0 = off (*).
     target_noise_clip: the clip of that noise.
@@ -71,6 +75,7 @@ class DDPGConfig:
     noise_start: float = 0.5
     noise_end: float = 0.1
     noise_decay_steps: int = 20_000
+    noise_theta: float = 0.0
     twin_critics: bool = True
     target_noise: float = 0.2
     target_noise_clip: float = 0.5
@@ -182,6 +187,7 @@ class DDPG:
         self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size)
         self.nstep = NStep(cfg.n_step, cfg.gamma)
         self.steps, self.updates = 0, 0
+        self.noise_state = np.zeros(self.act_dim)   # the AR(1) noise of this episode
 
     # ---- acting ------------------------------------------------------------------
     def noise_std(self):
@@ -191,9 +197,9 @@ class DDPG:
         return cfg.noise_start + frac * (cfg.noise_end - cfg.noise_start)
 
     def act(self, obs, explore=False):
-        """One action for one observation; `explore` adds Gaussian noise N(0, noise_std^2)
-        (Gaussian rather than Lillicrap's OU, as TD3 and Spinning Up; OU was no better
-        in SPEC §6's measurements). Evaluation is noise-free."""
+        """One action for one observation; `explore` adds noise of std noise_std(), either
+        independent per step (TD3, Spinning Up) or correlated in time (noise_theta > 0, as
+        Lillicrap's OU). Evaluation is noise-free."""
         obs = np.asarray(obs, np.float32)
         if obs.shape != (self.obs_dim,):
             raise ValueError(f"obs must have shape ({self.obs_dim},), got {obs.shape}")
@@ -202,8 +208,17 @@ class DDPG:
         with no_grad():
             action = self.actor(obs[None]).data[0]
         if explore:
-            action = action + self.rng.normal(0.0, self.noise_std(), self.act_dim)
+            action = action + self.noise_std() * self._unit_noise()
         return np.clip(action, -1, 1).astype(np.float32)
+
+    def _unit_noise(self):
+        """Unit-variance exploration noise: independent per step, or AR(1) if noise_theta > 0."""
+        eps = self.rng.normal(0.0, 1.0, self.act_dim)
+        theta = self.config.noise_theta
+        if theta <= 0:
+            return eps
+        self.noise_state = (1.0 - theta) * self.noise_state + np.sqrt(1.0 - (1.0 - theta) ** 2) * eps
+        return self.noise_state
 
     # ---- learning ----------------------------------------------------------------
     def observe(self, obs, act, rew, next_obs, terminated, truncated=False):
@@ -212,6 +227,8 @@ class DDPG:
         for transition in self.nstep.push(obs, act, rew, next_obs, terminated, truncated):
             self.buffer.add(*transition)
         self.steps += 1
+        if terminated or truncated:
+            self.noise_state[:] = 0.0   # correlated noise starts afresh each episode
         cfg = self.config
         if self.steps < cfg.warmup_steps or len(self.buffer) < cfg.batch_size or self.steps % cfg.update_every:
             return {}

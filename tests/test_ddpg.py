@@ -146,6 +146,42 @@ def td_target_of(terminated):
     return q, q_next, losses["critic0"]
 
 
+def zero_actor_agent(seed, **config):
+    """An agent whose actor outputs 0 everywhere, so an explored action is the noise itself."""
+    rng = np.random.default_rng(seed)
+    actor = MLP((1, 4, 1), "relu", "tanh", rng=rng)
+    for p in actor.parameters():
+        p.data[...] = 0.0
+    return DDPG(actor, 1, 1, DDPGConfig(critic_hidden=(4,), warmup_steps=0, **config), rng)
+
+
+def test_correlated_noise_is_the_ar1_recursion_and_restarts_each_episode():
+    theta, std = 0.2, 0.1
+    agent = zero_actor_agent(0, noise_theta=theta, noise_start=std, noise_end=std, batch_size=10**6)
+    agent.rng, rng = np.random.default_rng(5), np.random.default_rng(5)   # the same draws
+    x, obs = 0.0, np.zeros(1, np.float32)
+    for step in range(30):
+        x = (1 - theta) * x + np.sqrt(1 - (1 - theta) ** 2) * rng.normal()
+        a = agent.act(obs, explore=True)
+        assert a[0] == np.float32(std * x)
+        end = step == 14                              # a time-limit end restarts the process
+        agent.observe(obs, a, 0.0, obs, False, truncated=end)
+        if end:
+            x = 0.0
+
+
+def test_correlated_noise_keeps_the_std_and_has_lag_one_correlation_1_minus_theta():
+    theta, std = 0.2, 0.1
+    agent = zero_actor_agent(1, noise_theta=theta, noise_start=std, noise_end=std)
+    obs = np.zeros(1, np.float32)
+    noise = np.array([agent.act(obs, explore=True)[0] for _ in range(20_000)])[100:]
+    assert abs(noise.std() / std - 1) < 0.05
+    assert abs(np.corrcoef(noise[:-1], noise[1:])[0, 1] - (1 - theta)) < 0.02
+    white = zero_actor_agent(1, noise_start=std, noise_end=std)
+    noise = np.array([white.act(obs, explore=True)[0] for _ in range(20_000)])
+    assert abs(noise.std() / std - 1) < 0.05 and abs(np.corrcoef(noise[:-1], noise[1:])[0, 1]) < 0.02
+
+
 def test_no_bootstrap_through_a_terminal_transition():
     q, q_next, loss = td_target_of(terminated=1.0)
     np.testing.assert_allclose(loss, (q - 1.0) ** 2, rtol=1e-5)               # y = r
