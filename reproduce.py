@@ -49,7 +49,7 @@ def parse_args(argv):
                         help=f"comma-separated subset of {','.join(TASK_CHOICES)}")
     parser.add_argument("--retrain", action="store_true", help="ignore finished checkpoints")
     parser.add_argument("--ablations", action="store_true", help="also train the reach variants of "
-                        "snnrl.experiments.ABLATIONS (rate decoding, Bernoulli input, plain DDPG)")
+                        "snnrl.experiments.ABLATIONS (rate decoding, Bernoulli input, plain DDPG, white noise)")
     parser.add_argument("--episodes", type=positive_int, help="episodes per training environment "
                         "(default: the paper's 100; --quick 2)")
     parser.add_argument("--trials", type=positive_int, help="trials per evaluation environment "

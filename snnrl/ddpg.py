@@ -46,13 +46,14 @@ class DDPGConfig:
     buffer_size:      replay capacity in transitions (Tang et al.: 1e5).
     critic_hidden:    critic MLP widths, ReLU (*: Tang et al. 512-512-512).
     warmup_steps:     uniformly random actions before the first update.
-    noise_start:      std of the Gaussian exploration noise added to actions at step 0 (*).
+    noise_start:      std of the exploration noise added to actions at step 0 (*; see below).
     noise_end:        ... decayed linearly to this value at `noise_decay_steps` (*).
     noise_decay_steps: length of that linear decay, in environment steps.
-    noise_theta:      0 = independent Gaussian noise per step; in (0, 1], temporally
-                      correlated noise, an AR(1) (a discretised Ornstein-Uhlenbeck process,
-                      Lillicrap et al.) x <- (1 - theta) x + sqrt(1 - (1 - theta)^2) N(0, 1),
-                      reset each episode, scaled by the std above (so the std means the same).
+    noise_theta:      0 = independent Gaussian noise per step; in (0, 1], noise correlated in
+                      time, an AR(1) (Lillicrap et al.'s Ornstein-Uhlenbeck process, discretised;
+                      their theta is 0.15) x <- (1 - theta) x + sqrt(1 - (1 - theta)^2) N(0, 1),
+                      reset each episode, times the std above (so the std means the same) (*:
+                      Tang et al. Gaussian; see below).
     twin_critics:     two critics, the target is the smaller estimate (TD3) (*).
     target_noise:     std of clipped noise on the target action (TD3 smoothing); 0 = off (*).
     target_noise_clip: the clip of that noise.
@@ -62,6 +63,26 @@ class DDPGConfig:
     reward_scale:     rewards are multiplied by this before learning (Q in smaller units).
     n_step:           transitions carry n-step returns sum_k gamma^k r_{t+k} and bootstrap
                       from s_{t+n} with gamma^n (Sutton & Barto §7.1; 1 = Lillicrap et al.).
+
+    Exploration, correlated noise starting at std 0.3. White noise of std 0.5 moves the
+    gripper about 12 mm per step whatever the policy does, more than the half-width of reach's
+    corridor (10 mm): a noisy policy seldom holds the corridor while it descends, finds few
+    goals, and in some trainings learns to hover and time out until the end ("collapse").
+    Correlated noise is a slowly drifting bias that the closed-loop policy corrects, so it
+    still explores far without knocking the gripper out of the corridor at every step.
+    Measured on reach, best check, success on 30 validation configurations (apart from the
+    evaluation ones, 5 trials each), tuning seeds 3-8 (the report uses 0-2):
+        hybrid, white 0.5 (the former default)  0.66 1.00 1.00 1.00 1.00 0.87  mean 0.92
+        hybrid, white 0.3                       0.85 0.87 1.00 0.83 0.98 0.85  mean 0.90
+        hybrid, theta 0.15, 0.5                 0.90 0.91 1.00 0.58 1.00 0.52  mean 0.82
+        hybrid, theta 0.15, 0.3 (default)       0.97 0.97 0.96 0.99 0.99 0.99  mean 0.98
+        DDPG, white 0.5                         0.90 0.00 0.97 0.78 0.36 0.52  mean 0.59
+        DDPG, theta 0.15, 0.3 (default)         0.90 0.93 0.88 1.00 1.00 1.00  mean 0.95
+    and hybrid on seeds 9-14: white 0.5 -> 0.99 0.85 0.69 0.81 1.00 0.65 (mean 0.83);
+    the default -> 0.93 1.00 0.93 0.99 1.00 0.93 (mean 0.97). Trainings whose final
+    weights score below 0.5 (collapsed): 7 of 18 with white 0.5, none of 18 with the default.
+    Its neighbours, hybrid, seeds 3-5 (the default: 0.97 0.97 0.96): theta 0.05 -> 0.86 0.97
+    1.00; std 0.2 -> 0.82 0.87 0.70.
     """
 
     gamma: float = 0.95
@@ -72,10 +93,10 @@ class DDPGConfig:
     buffer_size: int = 100_000
     critic_hidden: tuple = (256, 256)
     warmup_steps: int = 1000
-    noise_start: float = 0.5
+    noise_start: float = 0.3
     noise_end: float = 0.1
     noise_decay_steps: int = 20_000
-    noise_theta: float = 0.0
+    noise_theta: float = 0.15
     twin_critics: bool = True
     target_noise: float = 0.2
     target_noise_clip: float = 0.5

@@ -23,11 +23,14 @@ from snnrl.tasks import env_settings, make_env
 
 AGENTS = ("hybrid", "ddpg")
 # Variants of reach trained beside the main agents (reproduce.py --ablations):
-# label -> (agent, Protocol fields to change); "plain" switches off ddpg.PLAIN's options.
+# label -> (agent, Protocol fields to change); "plain" switches off ddpg.PLAIN's options,
+# "ddpg" changes DDPGConfig fields.
+WHITE_NOISE = {"noise_theta": 0.0, "noise_start": 0.5}   # the former default: white, 0.5 -> 0.1
 ABLATIONS = {
     "hybrid-rate": ("hybrid", {"decoding": "rate"}),          # Tang et al.'s rate decoding
     "hybrid-bernoulli": ("hybrid", {"encoding": "bernoulli"}),  # Tang et al.'s input spikes
     "hybrid-plain": ("hybrid", {"plain": True}),              # no TD3 stabilisers
+    "hybrid-white": ("hybrid", {"ddpg": WHITE_NOISE}),        # uncorrelated noise, std 0.5
     "ddpg-plain": ("ddpg", {"plain": True}),                  # Lillicrap et al.'s DDPG
 }
 EVAL_TRIALS = {"reach": 50, "transfer": 17, "end_to_end": 50}   # §4.1, §4.2; SPEC §7
@@ -82,8 +85,11 @@ class Protocol:
 def ablation_protocol(protocol, changes):
     """`protocol` with an ablation's changes (ABLATIONS)."""
     changes = dict(changes)
+    ddpg = dict(changes.pop("ddpg", {}))
     if changes.pop("plain", False):
-        changes["ddpg"] = replace(protocol.ddpg, **PLAIN)
+        ddpg = {**PLAIN, **ddpg}
+    if ddpg:
+        changes["ddpg"] = replace(protocol.ddpg, **ddpg)
     return replace(protocol, **changes)
 
 

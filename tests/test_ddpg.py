@@ -177,7 +177,7 @@ def test_correlated_noise_keeps_the_std_and_has_lag_one_correlation_1_minus_thet
     noise = np.array([agent.act(obs, explore=True)[0] for _ in range(20_000)])[100:]
     assert abs(noise.std() / std - 1) < 0.05
     assert abs(np.corrcoef(noise[:-1], noise[1:])[0, 1] - (1 - theta)) < 0.02
-    white = zero_actor_agent(1, noise_start=std, noise_end=std)
+    white = zero_actor_agent(1, noise_theta=0.0, noise_start=std, noise_end=std)
     noise = np.array([white.act(obs, explore=True)[0] for _ in range(20_000)])
     assert abs(noise.std() / std - 1) < 0.05 and abs(np.corrcoef(noise[:-1], noise[1:])[0, 1]) < 0.02
 

@@ -99,6 +99,21 @@ def test_training_settings_ignore_what_does_not_shape_the_training():
     assert training_settings(other_lr.to_dict(), "reach") != training_settings(base.to_dict(), "reach")
 
 
+def test_ablations_change_only_what_they_name():
+    from dataclasses import asdict
+
+    from snnrl.ddpg import PLAIN
+    from snnrl.experiments import ABLATIONS, WHITE_NOISE, Protocol, ablation_protocol
+    base = Protocol()
+    ddpg = asdict(base.ddpg)
+    white = ablation_protocol(base, ABLATIONS["hybrid-white"][1])
+    assert asdict(white.ddpg) == {**ddpg, **WHITE_NOISE} and white.decoding == base.decoding
+    plain = ablation_protocol(base, {"plain": True, "ddpg": WHITE_NOISE})
+    assert asdict(plain.ddpg) == {**ddpg, **PLAIN, **WHITE_NOISE}
+    rate = ablation_protocol(base, ABLATIONS["hybrid-rate"][1])
+    assert rate.decoding == "rate" and rate.ddpg == base.ddpg
+
+
 def test_a_checkpoint_made_under_other_env_settings_is_not_resumed(tmp_path, monkeypatch):
     from snnrl import tasks
     from snnrl.experiments import Protocol, load_training, save_training
