@@ -182,7 +182,8 @@ POS_Y_CENTRE, POS_Y_SCALE = 0.35, 0.35           # m
 # validation configurations apart from the evaluation ones, 5 trials each: gain 1 ->
 # 0.93, 0.88, 0.94, 1.00, 0.83, 0.37 (mean 0.83); gain 0.2 -> 0.66, 1.00, 1.00, 1.00,
 # 1.00, 0.87 (mean 0.92; the low seeds are trainings that collapse into timeouts).
-# The default run (seeds 0-2, evaluation environments) moved from 0.724 to 0.856.
+# The default run (seeds 0-2, evaluation environments) moved from 0.724 to 0.856. Both
+# with the white exploration noise of that time (std 0.5; see ddpg.DDPGConfig).
 REACH_BOX_GAIN = 0.2
 
 
