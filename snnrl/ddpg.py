@@ -5,11 +5,13 @@ Only the actor differs; the critic, the replay buffer, the targets and the losse
 the same. The actor minimises L = -Q(s, mu(s)) (Eq. 1); the critic minimises the
 squared TD error (§3). Four documented options, TD3's stabilisers (Fujimoto et al.
 2018) and a pre-activation penalty, are on by default because plain DDPG with the deep
-actor did not learn reach within the paper's budget (SPEC §6; `reproduce.py --ablations`,
-seeds 0-2: 0.64 plain, 0.83 stabilised; 0.10 and 0.62 with the reach box gain of 1). For
-the spiking actor the ablation favours plain (0.99 against 0.86 on seeds 0-2; 0.78 and
-0.72 with gain 1), but tuning seeds 3-8 do not (30 validation configurations: 0.71 plain,
-3 of 6 trainings collapsing into timeouts, against 0.92); they stay on for both agents.
+actor did not learn reach within the paper's budget (SPEC §6). They were chosen with white
+exploration noise: then, on reach's tuning seeds 3-8 and validation configurations, the
+spiking actor scored 0.71 plain against 0.92, and `reproduce.py --ablations` (seeds 0-2)
+gave the deep actor 0.64 plain against 0.83. With the correlated noise of DDPGConfig the
+spiking actor on tuning seeds 3-8 scores 0.99 0.83 0.99 1.00 0.94 0.00 plain (mean 0.79,
+one training collapsing) against 0.98, while the ablation on seeds 0-2 favours plain (hybrid
+0.94 against 0.88, DDPG 0.66 against 0.64); they stay on for both agents.
 `DDPGConfig.plain()` switches them off.
 """
 
@@ -82,7 +84,9 @@ class DDPGConfig:
     the default -> 0.93 1.00 0.93 0.99 1.00 0.93 (mean 0.97). Trainings whose final
     weights score below 0.5 (collapsed): 7 of 18 with white 0.5, none of 18 with the default.
     Its neighbours, hybrid, seeds 3-5 (the default: 0.97 0.97 0.96): theta 0.05 -> 0.86 0.97
-    1.00; std 0.2 -> 0.82 0.87 0.70.
+    1.00; std 0.2 -> 0.82 0.87 0.70. In the default run (seeds 0-2, evaluation environments)
+    no hybrid training collapses (with white 0.5 seed 1 did: `--ablations`, hybrid-white);
+    DDPG's seed 2 does.
     """
 
     gamma: float = 0.95

@@ -45,12 +45,13 @@ class Protocol:
     actor_hidden:     hidden widths of either actor (SPEC §5; Tang et al. 256-256-256).
     timesteps:        spiking actor's T (Tang et al.: 5).
     encoding:         spiking actor's input encoding (SPEC §6: "deterministic" by default;
-                      `reproduce.py --ablations`, reach, seeds 0-2: Bernoulli 0.78,
-                      deterministic 0.86; with the reach box gain of 1: 0.82 and 0.72,
-                      so a difference within the spread over seeds).
+                      `reproduce.py --ablations`, reach, seeds 0-2: Bernoulli 0.92,
+                      deterministic 0.88; with white exploration noise 0.78 and 0.86, with
+                      that and the reach box gain of 1 0.82 and 0.72: differences within
+                      the spread over seeds, and the sign changes).
     decoding:         spiking actor's output decoding: "population" (PopSAN's 10 neurons per
-                      action and a learned readout). Tang et al.'s rate decoding mostly
-                      hovers above the box and times out (ablations: 0.49 on reach).
+                      action and a learned readout). Tang et al.'s rate decoding: ablations
+                      0.51 on reach (seeds 0.00, 0.53, 1.00; seed 0 times out in every trial).
     select_every:     episodes between noise-free checks on the training environments;
                       the best check's weights are the evaluated checkpoint (SPEC §6).
     select_trials:    trials per training environment in each check.
