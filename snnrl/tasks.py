@@ -47,7 +47,9 @@ reach, Algorithm 1 with SPEC §2.4 (corridor: D_x <= d_th; collinear: SPEC §2.5
     box knocked (SPEC §2.2)                    -> R_col,  terminated, event "collision"
     g_y < b_y - 25 mm (past the far edge)      -> R_col,  terminated, event "collision"
     otherwise  am_x (D_x(t-1) - D_x(t)) + am_y (D_y(t-1) - D_y(t)) + (gamma Phi(t) - Phi(t-1)),
-               Phi = R_goal / 2 in the corridor with g_y > b_y, else 0
+               Phi = R_goal / 2 in the corridor with g_y > b_y, 0 elsewhere in it;
+               beside it (D_x > d_th) Phi = -clearance_penalty * min(1, (D_x - d_th) / clearance_ramp)
+                                            * max(0, clearance - (g_y - b_y)) / clearance
 transfer, Algorithm 2 with SPEC §2.3:
     D(t) <= d_th                               -> R_goal, terminated, event "goal"
     a finger off the box 2 control steps       -> R_col,  terminated, event "drop"
@@ -95,6 +97,29 @@ class RewardConfig:
     bonus R_goal / 2 is paid as potential-based shaping (gamma, SPEC §2.4), passing the
     box's far edge is a collision (far_edge, SPEC §2.4), "c = 0" is a band
     (collinear_band, SPEC §2.5), and a drop is contact lost for drop_steps (SPEC §2.3).
+
+    Ours, beyond SPEC §2.4: the same potential also falls where the gripper is low
+    beside the box (clearance, clearance_penalty, clearance_ramp). The paper wants the
+    arm "to adjust its position on the horizontal axis quite a while before it reaches
+    the object, so as to avoid a possible collision" (§3.1) and asks it of am_x > am_y
+    alone. But both training starts are high (§4.2), so a policy that descends while it
+    closes in x reaches both boxes. Started low beside a box, it then reaches the box's
+    height first and strikes it from the side. The fall makes "low and not yet lined up"
+    cost reward wherever it happens, which teaches x first at any height. Being potential-
+    based (Ng et al. 1999), it leaves the optimal policies unchanged. The ramp spares the
+    corridor's edge: without it, a slip out of the corridor while descending cost the
+    whole fall, and some trainings learned to rise in the corridor and hover. Measured,
+    hybrid, best check, tuning seeds 3-8, 5 trials each on 30 validation configurations
+    (seed 777) / on 20 where the start is low beside the box (D_y < D_x / 2, seed 778),
+    all apart from the evaluation ones (validation / low start, seeds 3 to 8):
+        without (the former default)  0.97 0.97 0.96 0.99 0.99 0.99 / 0.79 0.96 0.69 0.95 0.85 0.73
+        0.05 m, 15, no ramp           0.00 1.00 1.00 0.86 0.79 1.00 / 0.00 0.99 1.00 0.16 0.09 1.00
+        0.15 m, 15, no ramp           0.59 1.00 1.00 1.00 1.00 0.93 / 0.00 1.00 1.00 1.00 1.00 0.86
+        0.15 m, 5, no ramp (3, 5, 7)  0.85 0.97 1.00 / 0.64 0.77 0.95
+        0.15 m, 15, 30 mm (default)   1.00 0.99 0.98 0.90 0.98 1.00 / 0.99 0.98 0.96 0.35 1.00 1.00
+    Means, val / low: without 0.98 / 0.83, the default 0.98 / 0.88. No default training
+    collapses (final weights as the best); seed 6 still descends beside the box when it
+    starts low and far from it.
     """
 
     R_goal: float = 30.0
@@ -121,9 +146,16 @@ class RewardConfig:
     """reach: the grasp point this far below the box centre ends the episode, m (SPEC §2.4)"""
     drop_steps: int = 2
     """transfer: consecutive control steps without both contacts that make a drop (SPEC §2.3)"""
+    clearance: float = 0.15
+    """reach: beside the box the potential falls below this height over it, m (fingers clear it at 45 mm)"""
+    clearance_penalty: float = 15.0
+    """reach: how far it falls from there down to the box centre's height (0: never)"""
+    clearance_ramp: float = 0.03
+    """reach: the fall grows from nothing at the corridor's edge to all of it this far out, m"""
 
 
 MAX_EPISODE_STEPS = {"reach": 200, "transfer": 200, "end_to_end": 400}
+REACH_CLEARANCE = ("clearance", "clearance_penalty", "clearance_ramp")   # used by reach only
 
 
 class Box:
@@ -183,7 +215,8 @@ POS_Y_CENTRE, POS_Y_SCALE = 0.35, 0.35           # m
 # 0.93, 0.88, 0.94, 1.00, 0.83, 0.37 (mean 0.83); gain 0.2 -> 0.66, 1.00, 1.00, 1.00,
 # 1.00, 0.87 (mean 0.92; the low seeds are trainings that collapse into timeouts).
 # The default run (seeds 0-2, evaluation environments) moved from 0.724 to 0.856. Both
-# with the white exploration noise of that time (std 0.5; see ddpg.DDPGConfig).
+# with the white exploration noise of that time (std 0.5; see ddpg.DDPGConfig), and
+# before the clearance potential (RewardConfig).
 REACH_BOX_GAIN = 0.2
 
 
@@ -330,6 +363,9 @@ class ReachEnv(GantryEnv):
         dx, dy = abs(bx - gx), abs(by - gy)
         corridor = dx <= r.d_th                                # SPEC §2.4: the box fits between the fingers
         phi = 0.5 * r.R_goal if corridor and gy > by else 0.0  # SPEC §2.4: potential, corridor above the box
+        if not corridor and r.clearance_penalty:               # RewardConfig: low beside the box
+            beside = min((dx - r.d_th) / r.clearance_ramp, 1.0) if r.clearance_ramp else 1.0
+            phi -= r.clearance_penalty * beside * max(r.clearance - (gy - by), 0.0) / r.clearance
         return dx, dy, corridor, phi
 
     def _reward(self, prev, cur):
@@ -463,10 +499,15 @@ class EndToEndEnv(GantryEnv):
 
 
 def env_settings(task):
-    """What shapes an env of task besides the code: reward constants, time limit and (reach)
-    the box gain. Training checkpoints record it, so one made under others is not resumed."""
+    """What shapes an env of task besides the code: reward constants (the clearance ones
+    for reach only), time limit and (reach) the box gain. Training checkpoints record it,
+    so one made under others is not resumed."""
     check_task(task)
-    settings = {"rewards": asdict(RewardConfig()), "max_episode_steps": MAX_EPISODE_STEPS[task]}
+    rewards = asdict(RewardConfig())
+    if task != "reach":          # reach's alone: a change of them leaves the others' checkpoints
+        for name in REACH_CLEARANCE:
+            del rewards[name]
+    settings = {"rewards": rewards, "max_episode_steps": MAX_EPISODE_STEPS[task]}
     if task == "reach":
         settings["reach_box_gain"] = REACH_BOX_GAIN
     return settings

@@ -1,6 +1,7 @@
 """Smoke test of reproduce.py (CleanRL's tests/test_mujoco.py style): the whole pipeline
 on tiny budgets, its outputs and their layout, determinism, resuming, and bad flags."""
 
+import functools
 import json
 import subprocess
 import sys
@@ -128,6 +129,12 @@ def test_a_checkpoint_made_under_other_env_settings_is_not_resumed(tmp_path, mon
     with pytest.raises(ValueError, match="trained with other settings"):
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer does not observe the gain
+    monkeypatch.undo()
+    no_fall = functools.partial(tasks.RewardConfig, clearance_penalty=0.0)
+    monkeypatch.setattr(tasks, "RewardConfig", no_fall)  # e.g. one from before the clearance
+    with pytest.raises(ValueError, match="trained with other settings"):
+        load_training(paths["reach"], Protocol())
+    load_training(paths["transfer"], Protocol())        # transfer's rewards do not use it
 
 
 @pytest.mark.parametrize("flags, message", [

@@ -255,15 +255,19 @@ def test_opening_the_fingers_during_transfer_is_a_drop():
 def reach_terms(info):
     (gx, gy), (bx, by) = info["gripper_xy"], info["box_xy"]
     dx, dy = abs(bx - gx), abs(by - gy)
-    phi = R.R_goal / 2 if dx <= R.d_th and gy > by else 0.0   # SPEC §2.4: the corridor above the box
+    if dx <= R.d_th:
+        phi = R.R_goal / 2 if gy > by else 0.0      # SPEC §2.4: the corridor above the box
+    else:                                           # RewardConfig: low beside the box
+        beside = min(1.0, (dx - R.d_th) / R.clearance_ramp) if R.clearance_ramp else 1.0
+        phi = -R.clearance_penalty * beside * max(0.0, R.clearance - (gy - by)) / R.clearance
     return dx, dy, phi
 
 
 def test_reach_reward_is_algorithm_1_with_potential_shaping():
     env = make_env("reach")
-    # start 30 mm right of the box and well above it; step left into the corridor,
+    # start 30 mm right of the box and above the clearance; step left into the corridor,
     # stay, step out of it again, come back, and descend to the grasp pose
-    _, info = env.reset(options={"start": (0.03, 0.35), "box": (0.0, 0.2, 0.0)})
+    _, info = env.reset(options={"start": (0.03, 0.40), "box": (0.0, 0.2, 0.0)})
     phis = []
     for action in [(-0.5, 0.0), (-0.5, 0.0), (0.0, -0.4), (1.0, 0.0), (-1.0, 0.0)] + [(0.0, -1.0)] * 5:
         dx0, dy0, phi0 = reach_terms(info)
@@ -293,6 +297,39 @@ def test_reach_corridor_below_the_box_centre_pays_no_potential():
     dx1, dy1, phi1 = reach_terms(info)
     assert not terminated and not info["collinear"] and (phi0, phi1) == (15.0, 0.0)
     assert info["gripper_xy"][1] < info["box_xy"][1] - R.collinear_band
+    assert reward == R.am_x * (dx0 - dx1) + R.am_y * (dy0 - dy1) + (R.gamma * phi1 - phi0)
+
+
+def test_reach_potential_falls_when_low_beside_the_box():
+    env = make_env("reach")
+    # 10 cm beside the box (the fingers pass it), 25 cm above it: descend to about 5 cm
+    # above it, then rise back above the 15 cm clearance
+    _, info = env.reset(options={"start": (0.1, 0.45), "box": (0.0, 0.2, 0.0)})
+    phis, descent_rewards = [], []
+    for action in [(0.0, -0.9)] * 9 + [(0.0, 0.9)] * 9:
+        dx0, dy0, phi0 = reach_terms(info)
+        _, reward, terminated, _, info = env.step(action)
+        dx1, dy1, phi1 = reach_terms(info)
+        assert not terminated and dx1 > R.d_th + R.clearance_ramp   # the whole fall applies
+        assert reward == R.am_x * (dx0 - dx1) + R.am_y * (dy0 - dy1) + (R.gamma * phi1 - phi0)
+        phis.append(phi1)
+        if action[1] < 0 and phi1 < 0:
+            descent_rewards.append(reward)
+    assert phis[0] == 0.0 and min(phis) < -8.0 and phis[-1] == 0.0
+    assert descent_rewards and max(descent_rewards) < 0.0   # the fall outweighs am_y's pay
+
+
+def test_reach_potential_falls_gradually_beyond_the_corridor_edge():
+    env = make_env("reach")
+    # 5 mm above the box centre, just inside the corridor: one slow step out of it
+    _, info = env.reset(options={"start": (0.009, 0.205), "box": (0.0, 0.2, 0.0)})
+    dx0, dy0, phi0 = reach_terms(info)
+    _, reward, terminated, _, info = env.step([0.4, 0.0])
+    dx1, dy1, phi1 = reach_terms(info)
+    assert not terminated and phi0 == R.R_goal / 2 and R.d_th < dx1 < R.d_th + R.clearance_ramp
+    height = info["gripper_xy"][1] - info["box_xy"][1]
+    full = -R.clearance_penalty * (R.clearance - height) / R.clearance   # the whole fall there
+    assert full < phi1 < 0.0 and phi1 == pytest.approx(full * (dx1 - R.d_th) / R.clearance_ramp)
     assert reward == R.am_x * (dx0 - dx1) + R.am_y * (dy0 - dy1) + (R.gamma * phi1 - phi0)
 
 
