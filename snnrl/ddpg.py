@@ -86,7 +86,7 @@ class DDPGConfig:
     Its neighbours, hybrid, seeds 3-5 (the default: 0.97 0.97 0.96): theta 0.05 -> 0.86 0.97
     1.00; std 0.2 -> 0.82 0.87 0.70. In the default run (seeds 0-2, evaluation environments)
     no hybrid training collapses (with white 0.5 seed 1 did: `--ablations`, hybrid-white);
-    DDPG's seed 2 does. All measured before reach's clearance potential (tasks.RewardConfig).
+    DDPG's seed 2 does.
     """
 
     gamma: float = 0.95

@@ -98,28 +98,35 @@ class RewardConfig:
     box's far edge is a collision (far_edge, SPEC §2.4), "c = 0" is a band
     (collinear_band, SPEC §2.5), and a drop is contact lost for drop_steps (SPEC §2.3).
 
-    Ours, beyond SPEC §2.4: the same potential also falls where the gripper is low
-    beside the box (clearance, clearance_penalty, clearance_ramp). The paper wants the
-    arm "to adjust its position on the horizontal axis quite a while before it reaches
-    the object, so as to avoid a possible collision" (§3.1) and asks it of am_x > am_y
-    alone. But both training starts are high (§4.2), so a policy that descends while it
-    closes in x reaches both boxes. Started low beside a box, it then reaches the box's
-    height first and strikes it from the side. The fall makes "low and not yet lined up"
-    cost reward wherever it happens, which teaches x first at any height. Being potential-
+    An option of ours beyond SPEC §2.4, off by default (clearance_penalty = 0): the same
+    potential can also fall where the gripper is low beside the box (clearance,
+    clearance_penalty, clearance_ramp). The paper wants the arm "to adjust its position on
+    the horizontal axis quite a while before it reaches the object, so as to avoid a
+    possible collision" (§3.1) and asks it of am_x > am_y alone. Both training starts are
+    high (§4.2), so a policy that descends while it closes in x reaches both boxes; started
+    low beside a box, it reaches the box's height first and strikes it from the side. The
+    fall makes "low and not yet lined up" cost reward wherever it happens. Being potential-
     based (Ng et al. 1999), it leaves the optimal policies unchanged. The ramp spares the
-    corridor's edge: without it, a slip out of the corridor while descending cost the
-    whole fall, and some trainings learned to rise in the corridor and hover. Measured,
-    hybrid, best check, tuning seeds 3-8, 5 trials each on 30 validation configurations
-    (seed 777) / on 20 where the start is low beside the box (D_y < D_x / 2, seed 778),
-    all apart from the evaluation ones (validation / low start, seeds 3 to 8):
-        without (the former default)  0.97 0.97 0.96 0.99 0.99 0.99 / 0.79 0.96 0.69 0.95 0.85 0.73
-        0.05 m, 15, no ramp           0.00 1.00 1.00 0.86 0.79 1.00 / 0.00 0.99 1.00 0.16 0.09 1.00
-        0.15 m, 15, no ramp           0.59 1.00 1.00 1.00 1.00 0.93 / 0.00 1.00 1.00 1.00 1.00 0.86
+    corridor's edge: without it a slip out of the corridor while descending costs the whole
+    fall. Measured, hybrid, best check, 5 trials each on 30 validation configurations (seed
+    777) / on 20 where the start is low beside the box (D_y < D_x / 2, seed 778), all apart
+    from the evaluation ones (validation / low start):
+                                      seeds 3 to 8                    seeds 9 to 14
+        off (the default)             0.97 0.97 0.96 0.99 0.99 0.99   0.93 1.00 0.93 0.99 1.00 0.93
+                                    / 0.79 0.96 0.69 0.95 0.85 0.73 / 0.76 0.99 0.89 0.96 1.00 0.65
+        0.05 m, 15, no ramp           0.00 1.00 1.00 0.86 0.79 1.00
+                                    / 0.00 0.99 1.00 0.16 0.09 1.00
+        0.15 m, 15, no ramp           0.59 1.00 1.00 1.00 1.00 0.93
+                                    / 0.00 1.00 1.00 1.00 1.00 0.86
         0.15 m, 5, no ramp (3, 5, 7)  0.85 0.97 1.00 / 0.64 0.77 0.95
-        0.15 m, 15, 30 mm (default)   1.00 0.99 0.98 0.90 0.98 1.00 / 0.99 0.98 0.96 0.35 1.00 1.00
-    Means, val / low: without 0.98 / 0.83, the default 0.98 / 0.88. No default training
-    collapses (final weights as the best); seed 6 still descends beside the box when it
-    starts low and far from it.
+        0.15 m, 15, 30 mm             1.00 0.99 0.98 0.90 0.98 1.00   1.00 0.79 0.00 0.77 0.81 1.00
+                                    / 0.99 0.98 0.96 0.35 1.00 1.00 / 1.00 0.03 0.00 0.26 0.65 1.00
+    Where a training learns it, it generalises: x first at any height, low starts reached.
+    On seeds 10-13 the trainings did not learn it (low start 0.00 to 0.65), and hovering
+    trainings that time out came back (seed 11: no goal in 200 episodes). Over the 12
+    seeds, with the ramp against off: validation 0.85 against 0.97, low start 0.69 against
+    0.85. So it stays off. (For one run of the reported seeds 0-2 it was the default: reach
+    0.929 against 0.879 without; that did not decide it.)
     """
 
     R_goal: float = 30.0
@@ -148,8 +155,8 @@ class RewardConfig:
     """transfer: consecutive control steps without both contacts that make a drop (SPEC §2.3)"""
     clearance: float = 0.15
     """reach: beside the box the potential falls below this height over it, m (fingers clear it at 45 mm)"""
-    clearance_penalty: float = 15.0
-    """reach: how far it falls from there down to the box centre's height (0: never)"""
+    clearance_penalty: float = 0.0
+    """reach: how far it falls from there down to the box centre's height (0: never, the default)"""
     clearance_ramp: float = 0.03
     """reach: the fall grows from nothing at the corridor's edge to all of it this far out, m"""
 
@@ -215,8 +222,7 @@ POS_Y_CENTRE, POS_Y_SCALE = 0.35, 0.35           # m
 # 0.93, 0.88, 0.94, 1.00, 0.83, 0.37 (mean 0.83); gain 0.2 -> 0.66, 1.00, 1.00, 1.00,
 # 1.00, 0.87 (mean 0.92; the low seeds are trainings that collapse into timeouts).
 # The default run (seeds 0-2, evaluation environments) moved from 0.724 to 0.856. Both
-# with the white exploration noise of that time (std 0.5; see ddpg.DDPGConfig), and
-# before the clearance potential (RewardConfig).
+# with the white exploration noise of that time (std 0.5; see ddpg.DDPGConfig).
 REACH_BOX_GAIN = 0.2
 
 

@@ -130,8 +130,8 @@ def test_a_checkpoint_made_under_other_env_settings_is_not_resumed(tmp_path, mon
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer does not observe the gain
     monkeypatch.undo()
-    no_fall = functools.partial(tasks.RewardConfig, clearance_penalty=0.0)
-    monkeypatch.setattr(tasks, "RewardConfig", no_fall)  # e.g. one from before the clearance
+    fall = functools.partial(tasks.RewardConfig, clearance_penalty=15.0)
+    monkeypatch.setattr(tasks, "RewardConfig", fall)    # e.g. trained with the clearance option
     with pytest.raises(ValueError, match="trained with other settings"):
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer's rewards do not use it
