@@ -47,9 +47,10 @@ reach, Algorithm 1 with SPEC §2.4 (corridor: D_x <= d_th; collinear: SPEC §2.5
     box knocked (SPEC §2.2)                    -> R_col,  terminated, event "collision"
     g_y < b_y - 25 mm (past the far edge)      -> R_col,  terminated, event "collision"
     otherwise  am_x (D_x(t-1) - D_x(t)) + am_y (D_y(t-1) - D_y(t)) + (gamma Phi(t) - Phi(t-1)),
-               Phi = R_goal / 2 in the corridor with g_y > b_y, 0 elsewhere in it;
-               beside it (D_x > d_th) Phi = -clearance_penalty * min(1, (D_x - d_th) / clearance_ramp)
-                                            * max(0, clearance - (g_y - b_y)) / clearance
+               Phi = R_goal / 2 in the corridor with g_y > b_y, 0 elsewhere in it; beside it
+               (D_x > d_th), 0 by default; with RewardConfig's clearance option
+               Phi = -clearance_penalty * min(1, (D_x - d_th) / clearance_ramp)
+                     * max(0, clearance - (g_y - b_y)) / clearance
 transfer, Algorithm 2 with SPEC §2.3:
     D(t) <= d_th                               -> R_goal, terminated, event "goal"
     a finger off the box 2 control steps       -> R_col,  terminated, event "drop"
@@ -154,7 +155,7 @@ class RewardConfig:
     drop_steps: int = 2
     """transfer: consecutive control steps without both contacts that make a drop (SPEC §2.3)"""
     clearance: float = 0.15
-    """reach: beside the box the potential falls below this height over it, m (fingers clear it at 45 mm)"""
+    """reach: beside the box, the potential falls below this height above it, m (option)"""
     clearance_penalty: float = 0.0
     """reach: how far it falls from there down to the box centre's height (0: never, the default)"""
     clearance_ramp: float = 0.03
