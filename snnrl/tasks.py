@@ -117,17 +117,18 @@ class RewardConfig:
                                     / 0.79 0.96 0.69 0.95 0.85 0.73 / 0.76 0.99 0.89 0.96 1.00 0.65
         0.05 m, 15, no ramp           0.00 1.00 1.00 0.86 0.79 1.00
                                     / 0.00 0.99 1.00 0.16 0.09 1.00
+        0.10 m, 15, no ramp (6, 7)    1.00 0.00 / 1.00 0.00
         0.15 m, 15, no ramp           0.59 1.00 1.00 1.00 1.00 0.93
                                     / 0.00 1.00 1.00 1.00 1.00 0.86
-        0.15 m, 5, no ramp (3, 5, 7)  0.85 0.97 1.00 / 0.64 0.77 0.95
+        0.15 m, 5, no ramp (3,5,7,8)  0.85 0.97 1.00 1.00 / 0.64 0.77 0.95 1.00
         0.15 m, 15, 30 mm             1.00 0.99 0.98 0.90 0.98 1.00   1.00 0.79 0.00 0.77 0.81 1.00
                                     / 0.99 0.98 0.96 0.35 1.00 1.00 / 1.00 0.03 0.00 0.26 0.65 1.00
     Where a training learns it, it generalises: x first at any height, low starts reached.
     On seeds 10-13 the trainings did not learn it (low start 0.00 to 0.65), and hovering
-    trainings that time out came back (seed 11: no goal in 200 episodes). Over the 12
-    seeds, with the ramp against off: validation 0.85 against 0.97, low start 0.69 against
-    0.85. So it stays off. (For one run of the reported seeds 0-2 it was the default: reach
-    0.929 against 0.879 without; that did not decide it.)
+    trainings that time out came back (4 of the 30 with the option; seed 11 found no goal
+    in 200 episodes). Over the 12 seeds, with the ramp against off: validation 0.85 against
+    0.97, low start 0.69 against 0.85. So it stays off. (For one run of the reported seeds
+    0-2 it was the default: reach 0.929 against 0.879 without; that did not decide it.)
     """
 
     R_goal: float = 30.0
