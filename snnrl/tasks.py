@@ -127,8 +127,13 @@ class RewardConfig:
     On seeds 10-13 the trainings did not learn it (low start 0.00 to 0.65), and hovering
     trainings that time out came back (4 of the 30 with the option; seed 11 found no goal
     in 200 episodes). Over the 12 seeds, with the ramp against off: validation 0.85 against
-    0.97, low start 0.69 against 0.85. So it stays off. (For one run of the reported seeds
-    0-2 it was the default: reach 0.929 against 0.879 without; that did not decide it.)
+    0.97, low start 0.69 against 0.85. Switched on only from training episode 60, once goals
+    are found (a schedule tried outside the code), seeds 3-14:
+        0.90 1.00 0.95 1.00 0.99 0.93 0.94 1.00 1.00 1.00 0.99 1.00 (mean 0.98)
+      / 0.65 1.00 0.66 0.99 0.95 0.47 0.65 1.00 1.00 1.00 1.00 1.00 (mean 0.86):
+    no better than off, and one training's final weights collapsed (seed 6). So it stays
+    off. (For one run of the reported seeds 0-2 it was the default: reach 0.929 against
+    0.879 without; that did not decide it.)
     """
 
     R_goal: float = 30.0
