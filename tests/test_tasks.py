@@ -269,9 +269,9 @@ CLEAR = replace(R, clearance_penalty=15.0)          # the clearance option switc
 
 def test_reach_reward_is_algorithm_1_with_potential_shaping():
     env = make_env("reach")
-    # start 30 mm right of the box and above the clearance; step left into the corridor,
+    # start 30 mm right of the box and well above it; step left into the corridor,
     # stay, step out of it again, come back, and descend to the grasp pose
-    _, info = env.reset(options={"start": (0.03, 0.40), "box": (0.0, 0.2, 0.0)})
+    _, info = env.reset(options={"start": (0.03, 0.35), "box": (0.0, 0.2, 0.0)})
     phis = []
     for action in [(-0.5, 0.0), (-0.5, 0.0), (0.0, -0.4), (1.0, 0.0), (-1.0, 0.0)] + [(0.0, -1.0)] * 5:
         dx0, dy0, phi0 = reach_terms(info)
