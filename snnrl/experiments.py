@@ -297,13 +297,15 @@ def summarise(results):
 # ---- files: training checkpoints and evaluation records ---------------------------------
 
 def save_training(path, result, protocol):
-    """The trained actors (best-check and final weights), the curve and the protocol, in
-    one .npz written atomically; `load_training` refuses one made with other settings."""
+    """The trained actors (best-check and final weights), the curve, the protocol, the env
+    settings and the training configurations, in one .npz written atomically;
+    `load_training` refuses one made with other settings."""
     arrays = {f"best/{k}": v for k, v in result["best_actor"].items()}
     arrays.update({f"final/{k}": v for k, v in result["final_actor"].items()})
     meta = {k: v for k, v in result.items() if k not in ("best_actor", "final_actor")}
     arrays["header"] = np.array(json.dumps({"meta": meta, "protocol": protocol.to_dict(),
-                                            "env": env_settings(result["task"])}))
+                                            "env": env_settings(result["task"]),
+                                            "configs": TRAIN_CONFIGS[result["task"]]}))
     save_npz_atomic(path, arrays)
 
 
@@ -322,7 +324,8 @@ def load_training(path, protocol):
     task = header.get("meta", {}).get("task")
     if task not in TASKS or "protocol" not in header or \
             training_settings(header["protocol"], task) != training_settings(protocol.to_dict(), task) or \
-            header.get("env") != json.loads(json.dumps(env_settings(task))):
+            header.get("env") != json.loads(json.dumps(env_settings(task))) or \
+            header.get("configs") != json.loads(json.dumps(TRAIN_CONFIGS[task])):
         raise ValueError(f"{path} was trained with other settings")
     result = dict(header["meta"])
     for part in ("best", "final"):

@@ -115,8 +115,9 @@ def test_ablations_change_only_what_they_name():
     assert rate.decoding == "rate" and rate.ddpg == base.ddpg
 
 
-def test_a_checkpoint_made_under_other_env_settings_is_not_resumed(tmp_path, monkeypatch):
+def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_resumed(tmp_path, monkeypatch):
     from snnrl import tasks
+    from snnrl.configs import TRAIN_CONFIGS
     from snnrl.experiments import Protocol, load_training, save_training
     state = {"w": np.zeros(2, np.float32)}
     paths = {}
@@ -135,6 +136,13 @@ def test_a_checkpoint_made_under_other_env_settings_is_not_resumed(tmp_path, mon
     with pytest.raises(ValueError, match="trained with other settings"):
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer's rewards do not use it
+    monkeypatch.undo()
+    moved = [dict(c) for c in TRAIN_CONFIGS["reach"]]
+    moved[1]["box"] = (-0.22, 0.34, 0.0)                # e.g. trained on another box B
+    monkeypatch.setitem(TRAIN_CONFIGS, "reach", moved)
+    with pytest.raises(ValueError, match="trained with other settings"):
+        load_training(paths["reach"], Protocol())
+    load_training(paths["transfer"], Protocol())        # transfer's configurations are its own
 
 
 @pytest.mark.parametrize("flags, message", [
