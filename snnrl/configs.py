@@ -36,7 +36,20 @@ EVAL_SEED = 20230207        # evaluation environments are sampled once from this
 EVAL_SEPARATION = 0.05      # evaluation boxes at least this far from training boxes, m
 
 TRAIN_CONFIGS = {
-    # two starts at opposite table edges, boxes A and B in the lower half (SPEC §7)
+    # Two starts at opposite table edges, boxes A and B in the lower half (SPEC §7); the
+    # paper does not place the boxes. Both approaches are steep (D_y / D_x 0.45 / 0.55 and
+    # 0.40 / 0.55), and hybrid reach fails starts that are low for how far they are to the
+    # side. Moving box B so that training meets such a start, measured on tuning seeds 3-14
+    # (hybrid, best check, 5 trials each on 30 validation configurations, seed 777 / on 20
+    # with D_y < D_x / 2, seed 778; none of them an evaluation configuration):
+    #   B here                     0.97 / 0.85  (low start per seed 0.65 to 1.00)
+    #   B (-0.22, 0.34), 0.31/0.62 0.88 / 0.76  (8 seeds 0.96 to 1.00; seeds 7, 9, 10, 14
+    #                                            0.18, 0.62, 0.08, 0.36)
+    #   the same with RewardConfig's clearance fall from episode 60
+    #                              0.94 / 0.83  (seeds 7 and 10 0.29, 0.24)
+    #   B (-0.40, 0.29), seeds 3-6 0.82 / 0.53
+    # A shallow box B teaches the low approach where a training learns it, and it is not learned
+    # reliably, so B stays here.
     "reach": [
         {"start": (-0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
         {"start": (0.40, 0.65), "box": (-0.15, 0.25, 0.0), "goal": (0.25, 0.45)},
