@@ -48,8 +48,8 @@ TRAIN_CONFIGS = {
     #   the same with RewardConfig's clearance fall from episode 60
     #                              0.94 / 0.83  (seeds 7 and 10 0.29, 0.24)
     #   B (-0.40, 0.29), seeds 3-6 0.82 / 0.53
-    # A shallow box B teaches the low approach where a training learns it, and it is not learned
-    # reliably, so B stays here.
+    # A shallow box B teaches the low approach where a training learns it, but trainings do
+    # not learn it reliably, so B stays here.
     "reach": [
         {"start": (-0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
         {"start": (0.40, 0.65), "box": (-0.15, 0.25, 0.0), "goal": (0.25, 0.45)},
