@@ -9,6 +9,7 @@ settings; only the actor differs.
 
 import hashlib
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 
@@ -365,7 +366,16 @@ def load_records(path):
 
 # ---- jobs of a full run (reproduce.py), each resumable from its files -------------------
 
-def progress_printer(prefix, every=10, log=print):
+def say(line, flush=True):
+    """print() for parallel jobs: the line and its newline in one write, so that lines
+    from two processes do not run together (print writes them apart, which an unbuffered
+    stdout passes on as two writes)."""
+    sys.stdout.write(line + "\n")
+    if flush:
+        sys.stdout.flush()
+
+
+def progress_printer(prefix, every=10, log=say):
     """A train() progress callback printing `prefix` (task, agent, seed), episode, recent
     success and an ETA."""
     history = []
@@ -389,7 +399,7 @@ def job_paths(out_dir, task, agent, seed):
     return out_dir / "checkpoints" / name, out_dir / "evals" / name
 
 
-def training_job(task, agent, seed, protocol, out_dir, retrain=False, log=print, label=None):
+def training_job(task, agent, seed, protocol, out_dir, retrain=False, log=say, label=None):
     """Train (or reuse the finished checkpoint of) one agent on one task; returns
     (train result, True if it was trained now). `label` names a variant's files."""
     label = label or agent
@@ -408,7 +418,7 @@ def training_job(task, agent, seed, protocol, out_dir, retrain=False, log=print,
     return result, True
 
 
-def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=print, label=None):
+def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=say, label=None):
     """Evaluate the best-check actor (records kept) and the final actor (summary only) on
     the evaluation environments; reuses saved records of the same actor and trials unless
     the training is fresh."""
@@ -435,7 +445,7 @@ def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=prin
     return records, extra
 
 
-def chained_job(agent, seed, protocol, out_dir, reach, transfer, fresh, log=print):
+def chained_job(agent, seed, protocol, out_dir, reach, transfer, fresh, log=say):
     """The chained evaluation of one (agent, seed) from its reach and transfer actors."""
     _, path = job_paths(out_dir, "chained", agent, seed)
     key = {"trials": protocol.trials("end_to_end"),

@@ -145,6 +145,25 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
     load_training(paths["transfer"], Protocol())        # transfer's configurations are its own
 
 
+def test_progress_lines_are_written_whole(monkeypatch):
+    from snnrl.experiments import progress_printer
+    writes = []
+
+    class Stdout:
+        def write(self, text):
+            writes.append(text)
+
+        def flush(self):
+            writes.append(None)
+
+    monkeypatch.setattr(sys, "stdout", Stdout())
+    progress_printer("[reach hybrid seed 0]", every=1)(
+        {"episode": 1, "episodes": 2, "success": True, "elapsed": 1.0, "checks": []})
+    assert len(writes) == 2 and writes[1] is None        # one write, then the flush
+    assert writes[0].startswith("[reach hybrid seed 0] episode 1/2") and writes[0].endswith("\n")
+    assert writes[0].count("\n") == 1
+
+
 @pytest.mark.parametrize("flags, message", [
     (["--seeds", "0"], "positive integer"),
     (["--jobs", "two"], "positive integer"),
