@@ -17,6 +17,8 @@ one training collapsing) against 0.98, while the ablation on seeds 0-2 favours p
 
 import copy
 import json
+import math
+import numbers
 import os
 from collections import deque
 from dataclasses import asdict, dataclass, fields
@@ -26,6 +28,10 @@ import numpy as np
 from snnrl.autograd import Tensor, no_grad
 from snnrl.nets import MLP
 from snnrl.optim import Adam
+
+
+def _is_int(value):
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 # The four options that make TD3 of DDPG, switched off (`DDPGConfig.plain()`).
@@ -39,8 +45,9 @@ class DDPGConfig:
     gamma:            discount factor (*: Tang et al. 0.99; a horizon of ~20 steps, and
                       reach succeeds in ~25). Measured on reach, hybrid, evaluation
                       success on tuning seeds 3-5 (the report uses 0-2): 0.99 -> 0.00,
-                      0.27 (seeds 3, 4); 0.95 -> 0.94, 0.70, 0.86. (The reach shaping's
-                      own gamma, tasks.RewardConfig.gamma, stays 0.99.)
+                      0.27 (seeds 3, 4); 0.95 -> 0.94, 0.70, 0.86 (with the white
+                      exploration noise of that time). (The reach shaping's own gamma,
+                      tasks.RewardConfig.gamma, stays 0.99.)
     tau:              soft target update rate (*: Tang et al. 0.01; 0.005 as TD3).
     actor_lr:         Adam step size of the actor (*: Tang et al. 1e-5, too slow for 20k steps).
     critic_lr:        Adam step size of the critic (*: Tang et al. 1e-4).
@@ -109,6 +116,31 @@ class DDPGConfig:
     update_every: int = 1
     reward_scale: float = 1.0
     n_step: int = 1
+
+    def __post_init__(self):
+        """Refuse settings that would train silently wrong (a negative noise_theta used to
+        mean white noise, a zero batch an error deep in the update), naming the field."""
+        def check(name, ok, want):
+            if not ok(getattr(self, name)):
+                raise ValueError(f"DDPGConfig.{name} must be {want}, got {getattr(self, name)!r}")
+
+        def real(v):
+            return isinstance(v, numbers.Real) and math.isfinite(v)
+
+        for name in ("gamma", "tau"):
+            check(name, lambda v: real(v) and 0 < v <= 1, "in (0, 1]")
+        check("noise_theta", lambda v: real(v) and 0 <= v <= 1, "in [0, 1]")
+        check("reward_scale", lambda v: real(v) and v > 0, "a positive number")
+        for name in ("actor_lr", "critic_lr", "noise_start", "noise_end",       # a zero lr freezes
+                     "target_noise", "target_noise_clip", "preact_penalty"):
+            check(name, lambda v: real(v) and v >= 0, "a number >= 0")
+        for name in ("batch_size", "buffer_size", "policy_delay", "update_every", "n_step"):
+            check(name, lambda v: _is_int(v) and v >= 1, "a positive integer")
+        for name in ("warmup_steps", "noise_decay_steps"):
+            check(name, lambda v: _is_int(v) and v >= 0, "an integer >= 0")
+        check("buffer_size", lambda v: v >= self.batch_size, f"at least batch_size ({self.batch_size})")
+        check("critic_hidden", lambda v: isinstance(v, (tuple, list)) and len(v) > 0 and
+              all(_is_int(h) and h >= 1 for h in v), "a non-empty sequence of positive integers")
 
     @classmethod
     def plain(cls, **overrides):

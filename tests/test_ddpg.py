@@ -157,7 +157,8 @@ def zero_actor_agent(seed, **config):
 
 def test_correlated_noise_is_the_ar1_recursion_and_restarts_each_episode():
     theta, std = 0.2, 0.1
-    agent = zero_actor_agent(0, noise_theta=theta, noise_start=std, noise_end=std, batch_size=10**6)
+    agent = zero_actor_agent(0, noise_theta=theta, noise_start=std, noise_end=std,
+                             update_every=10**6)   # no update draws from the rng
     agent.rng, rng = np.random.default_rng(5), np.random.default_rng(5)   # the same draws
     x, obs = 0.0, np.zeros(1, np.float32)
     for step in range(30):
@@ -237,3 +238,16 @@ def test_plain_config_switches_the_stabilisers_off():
     assert DDPGConfig.from_dict(DDPGConfig().to_dict()) == DDPGConfig()
     with pytest.raises(ValueError, match="unknown DDPGConfig fields"):
         DDPGConfig.from_dict({"gama": 0.9})
+
+
+@pytest.mark.parametrize("field, value", [
+    ("noise_theta", -0.1), ("noise_theta", 1.5), ("gamma", 0.0), ("gamma", 1.2), ("tau", 0.0),
+    ("actor_lr", float("nan")), ("critic_lr", -1e-3), ("reward_scale", 0.0), ("noise_start", -0.3),
+    ("batch_size", 0), ("batch_size", 2.5), ("policy_delay", True), ("n_step", 0),
+    ("warmup_steps", -1), ("buffer_size", 64), ("critic_hidden", ()), ("critic_hidden", (256, 0)),
+])
+def test_config_refuses_bad_values_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=rf"DDPGConfig\.{field} must be"):
+        DDPGConfig(**{field: value})
+    with pytest.raises(ValueError, match=rf"DDPGConfig\.{field} must be"):   # a checkpoint's too
+        DDPGConfig.from_dict({**DDPGConfig().to_dict(), field: value})
