@@ -215,6 +215,8 @@ def _point(name, value, size, x_range=W.X_RANGE, y_range=W.Y_RANGE):
 
 # ---- observation helpers ---------------------------------------------------------------
 
+# Measured for reach, hybrid, tuning seeds 3-14 (validation / low start, as in
+# RewardConfig's table): a 10 mm knee for D_x and D_y, 0.96 / 0.83 against 0.97 / 0.85.
 DIST_KNEE = 0.003                                # m, where the log compression bends
 DIST_FULL = 1.0                                  # m, distance mapped to 1
 _LOG_FULL = math.log1p(DIST_FULL / DIST_KNEE)
@@ -229,7 +231,9 @@ POS_Y_CENTRE, POS_Y_SCALE = 0.35, 0.35           # m
 # 0.93, 0.88, 0.94, 1.00, 0.83, 0.37 (mean 0.83); gain 0.2 -> 0.66, 1.00, 1.00, 1.00,
 # 1.00, 0.87 (mean 0.92; the low seeds are trainings that collapse into timeouts).
 # The default run (seeds 0-2, evaluation environments) moved from 0.724 to 0.856. Both
-# with the white exploration noise of that time (std 0.5; see ddpg.DDPGConfig).
+# with the white exploration noise of that time (std 0.5; see ddpg.DDPGConfig). With the
+# correlated noise, gain 0.05 on seeds 3-7 (validation / low start, as in RewardConfig's
+# table): 0.96 / 0.79 against 0.98 / 0.85 at 0.2.
 REACH_BOX_GAIN = 0.2
 
 
