@@ -48,6 +48,7 @@ TRAIN_CONFIGS = {
     #   the same with RewardConfig's clearance fall from episode 60
     #                              0.94 / 0.83  (seeds 7 and 10 0.29, 0.24)
     #   B (-0.40, 0.29), seeds 3-6 0.82 / 0.53
+    #   A (0.24, 0.31) too (both shallow), seeds 3-6, 8: 0.92 / 0.76 (here 0.98 / 0.82)
     # A shallow box B teaches the low approach where a training learns it, but trainings do
     # not learn it reliably, so B stays here.
     "reach": [
