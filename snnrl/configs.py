@@ -39,9 +39,9 @@ TRAIN_CONFIGS = {
     # Two starts at opposite table edges, boxes A and B in the lower half (SPEC §7); the
     # paper does not place the boxes. Both approaches are steep (D_y / D_x 0.45 / 0.55 and
     # 0.40 / 0.55), and hybrid reach fails starts that are low for how far they are to the
-    # side. Moving box B so that training meets such a start, measured on tuning seeds 3-14
-    # (hybrid, best check, 5 trials each on 30 validation configurations, seed 777 / on 20
-    # with D_y < D_x / 2, seed 778; none of them an evaluation configuration):
+    # side. Moving box B so that training meets such a start was measured on tuning seeds
+    # 3-14 (hybrid, best check, 5 trials each on 30 validation configurations, seed 777 /
+    # on 20 with D_y < D_x / 2, seed 778; none of them an evaluation configuration):
     #   B here                     0.97 / 0.85  (low start per seed 0.65 to 1.00)
     #   B (-0.22, 0.34), 0.31/0.62 0.88 / 0.76  (8 seeds 0.96 to 1.00; seeds 7, 9, 10, 14
     #                                            0.18, 0.62, 0.08, 0.36)
