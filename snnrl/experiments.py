@@ -49,7 +49,9 @@ class Protocol:
                       `reproduce.py --ablations`, reach, seeds 0-2: Bernoulli 0.92,
                       deterministic 0.88; with white exploration noise 0.78 and 0.86, with
                       that and the reach box gain of 1 0.82 and 0.72: differences within
-                      the spread over seeds, and the sign changes).
+                      the spread over seeds, and the sign changes). On tuning seeds 3-14
+                      (validation / low start, as in tasks.RewardConfig's table) Bernoulli
+                      is clearly worse: 0.87 / 0.38 against 0.97 / 0.85.
     decoding:         spiking actor's output decoding: "population" (PopSAN's 10 neurons per
                       action and a learned readout). Tang et al.'s rate decoding: ablations
                       0.51 on reach (seeds 0.00, 0.53, 1.00; seed 0 times out in every trial).
