@@ -143,7 +143,9 @@ class RewardConfig:
     am_x: float = 30.0
     """reach: shaping gain on D_x, per m (Algorithm 1; am_x > am_y: x first)"""
     am_y: float = 10.0
-    """reach: shaping gain on D_y, per m (Algorithm 1)"""
+    """reach: shaping gain on D_y, per m (Algorithm 1). Measured at 3 (less pay for coming
+    down early), hybrid, seeds 3-8, validation / low start as in the table above: 0.63 /
+    0.49 against 0.98 / 0.83 (seeds 3 and 7 collapsed into timeouts)"""
     am: float = 15.0
     """transfer and end_to_end: shaping gain, per m (Algorithm 2, Eq. 6)"""
     d_th: float = 0.01
