@@ -171,7 +171,8 @@ class RewardConfig:
 
 
 MAX_EPISODE_STEPS = {"reach": 200, "transfer": 200, "end_to_end": 400}
-REACH_CLEARANCE = ("clearance", "clearance_penalty", "clearance_ramp")   # used by reach only
+REACH_ONLY = ("am_x", "am_y", "gamma", "far_edge",       # RewardConfig fields only reach reads
+              "clearance", "clearance_penalty", "clearance_ramp")
 
 
 class Box:
@@ -518,13 +519,14 @@ class EndToEndEnv(GantryEnv):
 
 
 def env_settings(task):
-    """What shapes an env of task besides the code: reward constants (the clearance ones
-    for reach only), time limit and (reach) the box gain. Training checkpoints record it,
-    so one made under others is not resumed."""
+    """What shapes an env of task besides the code: the reward constants it reads (those of
+    REACH_ONLY for reach alone), time limit and (reach) the box gain. Training checkpoints
+    record it, so one made under others is not resumed, and a change to a reach constant
+    leaves the other tasks' checkpoints."""
     check_task(task)
     rewards = asdict(RewardConfig())
-    if task != "reach":          # reach's alone: a change of them leaves the others' checkpoints
-        for name in REACH_CLEARANCE:
+    if task != "reach":
+        for name in REACH_ONLY:
             del rewards[name]
     settings = {"rewards": rewards, "max_episode_steps": MAX_EPISODE_STEPS[task]}
     if task == "reach":

@@ -131,11 +131,16 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer does not observe the gain
     monkeypatch.undo()
-    fall = functools.partial(tasks.RewardConfig, clearance_penalty=15.0)
-    monkeypatch.setattr(tasks, "RewardConfig", fall)    # e.g. trained with the clearance option
-    with pytest.raises(ValueError, match="trained with other settings"):
-        load_training(paths["reach"], Protocol())
-    load_training(paths["transfer"], Protocol())        # transfer's rewards do not use it
+    for change in ({"clearance_penalty": 15.0}, {"am_y": 3.0}):   # reach's constants (REACH_ONLY)
+        monkeypatch.setattr(tasks, "RewardConfig", functools.partial(tasks.RewardConfig, **change))
+        with pytest.raises(ValueError, match="trained with other settings"):
+            load_training(paths["reach"], Protocol())
+        load_training(paths["transfer"], Protocol())    # transfer's rewards do not use it
+        monkeypatch.undo()
+    monkeypatch.setattr(tasks, "RewardConfig", functools.partial(tasks.RewardConfig, R_col=-10.0))
+    for task in ("reach", "transfer"):                  # a constant both read voids both
+        with pytest.raises(ValueError, match="trained with other settings"):
+            load_training(paths[task], Protocol())
     monkeypatch.undo()
     moved = [dict(c) for c in TRAIN_CONFIGS["reach"]]
     moved[1]["box"] = (-0.22, 0.34, 0.0)                # e.g. trained on another box B
