@@ -1,6 +1,6 @@
-"""Where the tasks are set up (SPEC §7, §2.9): the training configurations, the 10
-evaluation configurations per task sampled once from a fixed seed, and the per-trial
-jitter.
+"""Where the tasks are set up (SPEC §7, §2.9): the training configurations, the low
+starts that break ties between training checks (SPEC §6), the 10 evaluation
+configurations per task sampled once from a fixed seed, and the per-trial jitter.
 
 A configuration is a dict usable as `reset` options: reach and end_to_end ones have
 "start" (grasp point), "box" (x, y, yaw) and "goal"; reach ignores the goal (it is
@@ -68,6 +68,30 @@ TRAIN_CONFIGS = {
         {"start": (-0.40, 0.65), "box": (0.20, 0.35, 0.0), "goal": (-0.20, 0.10)},
         {"start": (0.40, 0.65), "box": (-0.20, 0.35, 0.0), "goal": (0.20, 0.10)},
     ],
+}
+
+
+# Low starts over the training boxes: the training configurations with the gripper started
+# lower, at the same x, 0.12, 0.18 and 0.25 m above the box (D_y / D_x 0.22 to 0.45; the
+# training starts have 0.82 and 0.73). Nothing trains on them. They only break ties among
+# the checks that share the best training-environment success (SPEC §6, experiments.train):
+# most trainings score 1.00 there at many checks, and the weights behind those checks differ
+# where the start is low. Measured on tuning seeds 3-14, hybrid: every check's weights scored
+# afterwards on the 20 low-start tuning configurations and the 30 validation ones of
+# tasks.RewardConfig's table (none of them here or an evaluation one), 2 trials / 1 trial:
+#   ties to the later check (the rule before)   low start 0.85, validation 0.975
+#   ties to the better check on these 6 starts  low start 0.94, validation 0.983
+# (per seed, low start: 0.80 0.95 0.75 0.95 0.88 0.68 0.78 1.00 0.80 1.00 1.00 0.65 against
+#  0.80 0.95 0.97 0.95 1.00 0.95 1.00 1.00 0.95 1.00 1.00 0.65). Ties broken on success or
+# time over 10 trials of the training environments themselves: 0.85 and 0.59. Seeds 3 and 14
+# learn no low approach at any check. Reach only: transfer has no gripper start, and
+# end_to_end fails anyway.
+LOW_START_HEIGHTS = (0.12, 0.18, 0.25)
+LOW_STARTS = {
+    "reach": [{**c, "start": (c["start"][0], c["box"][1] + h)}
+              for c in TRAIN_CONFIGS["reach"] for h in LOW_START_HEIGHTS],
+    "transfer": [],
+    "end_to_end": [],
 }
 
 

@@ -19,7 +19,7 @@ from snnrl.autograd import no_grad
 from snnrl.ddpg import DDPG, PLAIN, DDPGConfig, read_checkpoint, save_npz_atomic
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
-from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter
+from snnrl.configs import EVAL_CONFIGS, LOW_STARTS, TASKS, TRAIN_CONFIGS, jitter
 from snnrl.tasks import env_settings, make_env
 
 AGENTS = ("hybrid", "ddpg")
@@ -56,8 +56,9 @@ class Protocol:
                       action and a learned readout). Tang et al.'s rate decoding: ablations
                       0.51 on reach (seeds 0.00, 0.53, 1.00; seed 0 times out in every trial).
     select_every:     episodes between noise-free checks on the training environments;
-                      the best check's weights are the evaluated checkpoint (SPEC §6).
-    select_trials:    trials per training environment in each check.
+                      the best check's weights are the evaluated checkpoint (SPEC §6), ties
+                      broken on configs.LOW_STARTS.
+    select_trials:    trials per training environment (and per low start) in each check.
     update_every:     environment steps per gradient update, per task. end_to_end's
                       failing episodes run to the 400-step limit, so 400 episodes are up
                       to 160k steps; one update per 16 steps keeps the full run within
@@ -122,14 +123,17 @@ def train(task, agent, seed, protocol=None, progress=None):
 
     Episodes cycle through TRAIN_CONFIGS[task], each with the per-trial jitter of
     SPEC §2.9. Every `select_every` episodes the noise-free policy is tried on every
-    training environment; the weights of the best such check (ties: the later one) are
-    kept as the checkpoint to evaluate, as Tang et al. did, beside the final weights.
+    training environment; the weights of the best such check are kept as the checkpoint
+    to evaluate, as Tang et al. did (SPEC §6), beside the final weights. Among checks with
+    the same training success, the better one on the low starts over the training boxes
+    (configs.LOW_STARTS) wins, then the later one. Those low-start trials draw their own
+    random stream, so they leave the training itself as it was without them.
     `progress(dict)` is called after every episode.
     """
     check_choice("task", task, TASKS)
     protocol = protocol or Protocol()
     root = np.random.default_rng(seed)
-    agent_rng, env_rng, jitter_rng = root.spawn(3)
+    agent_rng, env_rng, jitter_rng, low_rng = root.spawn(4)   # the first three as spawn(3)
     cfg = replace(protocol.ddpg, update_every=protocol.update_every[task])
     protocol = replace(protocol, ddpg=cfg)
     learner = make_agent(task, agent, protocol, agent_rng)
@@ -137,8 +141,8 @@ def train(task, agent, seed, protocol=None, progress=None):
     configs = TRAIN_CONFIGS[task]
     episodes = protocol.episodes_per_env * len(configs)
     curve = {"return": [], "success": [], "steps": [], "event": []}
-    checks = []
-    best = (-1.0, None)
+    checks, low_checks = [], []
+    best = (None, None)
     start = time.perf_counter()
     for episode in range(episodes):
         options = jitter(configs[episode % len(configs)], jitter_rng)
@@ -158,19 +162,32 @@ def train(task, agent, seed, protocol=None, progress=None):
         curve["event"].append(info["event"])
         if (episode + 1) % protocol.select_every == 0 or episode + 1 == episodes:
             rate = check_training_envs(task, learner, protocol.select_trials, jitter_rng)
+            low = check_success(task, learner, LOW_STARTS[task], protocol.select_trials, low_rng)
             checks.append((episode + 1, rate))
-            if rate >= best[0]:
-                best = (rate, snapshot(learner.actor))
+            low_checks.append((episode + 1, low))
+            key = check_order(checks[-1], low_checks[-1])
+            if best[0] is None or key > best[0]:
+                best = (key, snapshot(learner.actor))
         if progress:
             progress({"task": task, "agent": agent, "seed": seed, "episode": episode + 1,
                       "episodes": episodes, "success": info["success"],
-                      "elapsed": time.perf_counter() - start, "checks": checks})
-    best_episode = max(checks, key=lambda c: (c[1], c[0]))[0]
+                      "elapsed": time.perf_counter() - start, "checks": checks,
+                      "low_start_checks": low_checks})
+    best_check, _, best_episode = best[0]
+    best_low = dict(low_checks)[best_episode]       # None in a task without low starts
     return {"task": task, "agent": agent, "seed": seed, "curve": curve, "checks": checks,
-            "best_episode": best_episode, "best_check": best[0],
+            "low_start_checks": low_checks, "best_episode": best_episode,
+            "best_check": best_check, "best_low_start_check": best_low,
             "best_actor": best[1], "final_actor": snapshot(learner.actor),
             "env_steps": learner.steps, "updates": learner.updates,
             "wall_s": time.perf_counter() - start}
+
+
+def check_order(check, low_start_check):
+    """How checks rank (SPEC §6): training-environment success, then success on the low
+    starts (configs.LOW_STARTS; a task without them: None, no tie-break), then the later
+    episode. Both are (episode, rate)."""
+    return check[1], low_start_check[1] or 0.0, check[0]
 
 
 def snapshot(actor):
@@ -188,7 +205,14 @@ def digest(state):
 
 def check_training_envs(task, learner, trials, rng):
     """Noise-free success rate on the training environments, `trials` jittered runs each."""
-    options = [jitter(config, rng) for config in TRAIN_CONFIGS[task] for _ in range(trials)]
+    return check_success(task, learner, TRAIN_CONFIGS[task], trials, rng)
+
+
+def check_success(task, learner, configs, trials, rng):
+    """Noise-free success rate on `configs`, `trials` jittered runs each (None if none)."""
+    if not configs:
+        return None
+    options = [jitter(config, rng) for config in configs for _ in range(trials)]
     records = rollout([make_env(task) for _ in options], learner.actor, options)
     return float(np.mean([r["success"] for r in records]))
 
@@ -301,14 +325,15 @@ def summarise(results):
 
 def save_training(path, result, protocol):
     """The trained actors (best-check and final weights), the curve, the protocol, the env
-    settings and the training configurations, in one .npz written atomically;
-    `load_training` refuses one made with other settings."""
+    settings, the training configurations and the low starts that break ties among checks,
+    in one .npz written atomically; `load_training` refuses one made with other settings."""
     arrays = {f"best/{k}": v for k, v in result["best_actor"].items()}
     arrays.update({f"final/{k}": v for k, v in result["final_actor"].items()})
     meta = {k: v for k, v in result.items() if k not in ("best_actor", "final_actor")}
     arrays["header"] = np.array(json.dumps({"meta": meta, "protocol": protocol.to_dict(),
                                             "env": env_settings(result["task"]),
-                                            "configs": TRAIN_CONFIGS[result["task"]]}))
+                                            "configs": TRAIN_CONFIGS[result["task"]],
+                                            "low_starts": LOW_STARTS[result["task"]]}))
     save_npz_atomic(path, arrays)
 
 
@@ -325,10 +350,12 @@ def load_training(path, protocol):
     """train()'s result from save_training(); ValueError if made with other settings."""
     header, arrays = read_checkpoint(path)
     task = header.get("meta", {}).get("task")
+    low_starts = header.get("low_starts", [])   # none before the tie-break: as transfer's now
     if task not in TASKS or "protocol" not in header or \
             training_settings(header["protocol"], task) != training_settings(protocol.to_dict(), task) or \
             header.get("env") != json.loads(json.dumps(env_settings(task))) or \
-            header.get("configs") != json.loads(json.dumps(TRAIN_CONFIGS[task])):
+            header.get("configs") != json.loads(json.dumps(TRAIN_CONFIGS[task])) or \
+            low_starts != json.loads(json.dumps(LOW_STARTS[task])):
         raise ValueError(f"{path} was trained with other settings")
     result = dict(header["meta"])
     for part in ("best", "final"):
@@ -388,8 +415,10 @@ def progress_printer(prefix, every=10, log=say):
         if episode % every and episode != episodes:
             return
         eta = p["elapsed"] / episode * (episodes - episode)
-        best = max(p["checks"], key=lambda c: (c[1], c[0])) if p["checks"] else None
-        best_text = f"best check {best[1]:.2f} @ {best[0]}" if best else "no check yet"
+        lows = p.get("low_start_checks") or [(c[0], None) for c in p["checks"]]
+        best = max(zip(p["checks"], lows), key=lambda c: check_order(*c)) if p["checks"] else None
+        low_text = f" (low starts {best[1][1]:.2f})" if best and best[1][1] is not None else ""
+        best_text = f"best check {best[0][1]:.2f}{low_text} @ {best[0][0]}" if best else "no check yet"
         log(f"{prefix} episode {episode}/{episodes}  "
             f"success (last 20) {np.mean(history[-20:]):.2f}  {best_text}  "
             f"{p['elapsed']:.0f} s, ETA {eta:.0f} s", flush=True)

@@ -9,6 +9,7 @@ import os
 
 import numpy as np
 
+from snnrl.configs import LOW_STARTS
 from snnrl.energy import deep_energy, energy_table, spiking_energy
 from snnrl.experiments import AGENTS, summarise
 from snnrl.tasks import make_env
@@ -39,8 +40,9 @@ def task_metrics(runs):
             "seed_success": [f["success_mean"] for f in finals]}
     trains = [r["train"] for r in runs if r.get("train")]
     if trains:
-        metrics["training"] = {k: [t[k] for t in trains]
-                               for k in ("wall_s", "env_steps", "updates", "best_episode", "best_check")}
+        metrics["training"] = {k: [t.get(k) for t in trains]   # older checkpoints: no low start
+                               for k in ("wall_s", "env_steps", "updates", "best_episode", "best_check",
+                                         "best_low_start_check")}
     return metrics
 
 
@@ -174,8 +176,8 @@ def energy_section(metrics):
 
 
 def training_section(metrics):
-    lines = ["| task | agent | env steps | updates | wall (s) | episode of the best check |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| task | agent | env steps | updates | wall (s) | episode of the best check | "
+             "its low-start check |", "|---|---|---|---|---|---|---|"]
     for task in ("reach", "transfer", "end_to_end"):
         for agent in AGENTS:
             t = metrics.get(task, {}).get(agent, {}).get("training")
@@ -183,8 +185,15 @@ def training_section(metrics):
                 lines.append(f"| {task} | {agent} | {', '.join(map(str, t['env_steps']))} | "
                              f"{', '.join(map(str, t['updates']))} | "
                              f"{', '.join(f'{w:.0f}' for w in t['wall_s'])} | "
-                             f"{', '.join(map(str, t['best_episode']))} |")
+                             f"{', '.join(map(str, t['best_episode']))} | "
+                             f"{low_start_text(task, t.get('best_low_start_check'))} |")
     return "\n".join(lines) + "\n"
+
+
+def low_start_text(task, values):
+    if not LOW_STARTS[task] or not values or None in values:
+        return "–"
+    return ", ".join(f"{v:.2f}" for v in values)
 
 
 def write_report(path, metrics, figures, command):
@@ -198,7 +207,8 @@ def write_report(path, metrics, figures, command):
         "environments (the paper's format). Time: simulated seconds from the episode's start to "
         "success, μ ± σ over successful trials (SPEC §2.8). \"best check\" evaluates, per seed, the "
         "weights of the best noise-free check on the training environments during training (as "
-        "Tang et al. did); \"final weights\" the weights at the end of training.", "",
+        "Tang et al. did; in reach, ties go to the better check on low starts over the training "
+        "boxes, configs.LOW_STARTS); \"final weights\" the weights at the end of training.", "",
         results_tables(metrics),
         *(["## Ablations", "", "Variants trained with the same budget and seeds "
             "(`reproduce.py --ablations`); \"plain\" is DDPG without the TD3 stabilisers.", "",

@@ -117,7 +117,8 @@ def test_ablations_change_only_what_they_name():
 
 def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_resumed(tmp_path, monkeypatch):
     from snnrl import tasks
-    from snnrl.configs import TRAIN_CONFIGS
+    from snnrl.configs import LOW_STARTS, TRAIN_CONFIGS
+    from snnrl.ddpg import read_checkpoint, save_npz_atomic
     from snnrl.experiments import Protocol, load_training, save_training
     state = {"w": np.zeros(2, np.float32)}
     paths = {}
@@ -148,6 +149,19 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
     with pytest.raises(ValueError, match="trained with other settings"):
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer's configurations are its own
+    monkeypatch.undo()
+    monkeypatch.setitem(LOW_STARTS, "reach", LOW_STARTS["reach"][:3])   # other tie-break starts
+    with pytest.raises(ValueError, match="trained with other settings"):
+        load_training(paths["reach"], Protocol())
+    load_training(paths["transfer"], Protocol())
+    monkeypatch.undo()
+    for task, path in paths.items():                    # from before the tie-break: no low starts
+        header, arrays = read_checkpoint(path)
+        del header["low_starts"]
+        save_npz_atomic(path, {**arrays, "header": np.array(json.dumps(header))})
+    with pytest.raises(ValueError, match="trained with other settings"):
+        load_training(paths["reach"], Protocol())
+    load_training(paths["transfer"], Protocol())        # transfer had none to break ties with
 
 
 def test_progress_lines_are_written_whole(monkeypatch):

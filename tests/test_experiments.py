@@ -1,0 +1,49 @@
+"""The training protocol's choice of checkpoint (experiments.train, SPEC §6): the best
+check on the training environments, ties broken on the low starts (configs.LOW_STARTS)."""
+
+from dataclasses import replace
+
+import numpy as np
+
+from snnrl import experiments as E
+from snnrl.configs import LOW_STARTS
+
+
+def tiny_protocol():
+    ddpg = replace(E.DDPGConfig(), critic_hidden=(16, 16), batch_size=16, warmup_steps=40)
+    return E.Protocol(episodes_per_env=2, actor_hidden=(16, 16), select_every=1,
+                      select_trials=1, ddpg=ddpg)
+
+
+def test_ties_among_the_best_checks_go_to_the_better_low_start_check(monkeypatch):
+    training = iter([0.5, 1.0, 1.0, 1.0])          # checks after episodes 1-4
+    low = iter([1.0, 0.5, 0.5, 0.0])               # episode 1 best here, but not on training
+    weights = []
+
+    def scripted(task, learner, configs, trials, rng):
+        if configs is LOW_STARTS[task]:
+            weights.append(E.snapshot(learner.actor))
+            return next(low)
+        return next(training)
+
+    monkeypatch.setattr(E, "check_success", scripted)
+    result = E.train("reach", "hybrid", 0, tiny_protocol())
+    assert result["updates"] > 0                   # the weights do change between checks
+    assert result["checks"] == [(1, 0.5), (2, 1.0), (3, 1.0), (4, 1.0)]
+    assert result["low_start_checks"] == [(1, 1.0), (2, 0.5), (3, 0.5), (4, 0.0)]
+    # 2 and 3 tie on both: the later one; 4 ties on training only and loses
+    assert (result["best_episode"], result["best_check"], result["best_low_start_check"]) == (3, 1.0, 0.5)
+    assert E.digest(result["best_actor"]) == E.digest(weights[2]) != E.digest(weights[1])
+
+
+def test_the_low_start_checks_leave_the_training_as_it_was(monkeypatch):
+    with_low = E.train("reach", "ddpg", 1, tiny_protocol())
+    monkeypatch.setitem(LOW_STARTS, "reach", [])
+    without = E.train("reach", "ddpg", 1, tiny_protocol())
+    assert with_low["updates"] == without["updates"] > 0
+    assert with_low["curve"] == without["curve"] and with_low["checks"] == without["checks"]
+    assert E.digest(with_low["final_actor"]) == E.digest(without["final_actor"])
+    assert all(0.0 <= r <= 1.0 for _, r in with_low["low_start_checks"])
+    assert without["low_start_checks"] == [(e, None) for e in (1, 2, 3, 4)]
+    assert without["best_low_start_check"] is None and without["best_episode"] == max(
+        e for e, r in without["checks"] if r == max(r for _, r in without["checks"]))
