@@ -86,7 +86,9 @@ TRAIN_CONFIGS = {
 # time over 10 trials of the training environments themselves: 0.85 and 0.59. Seeds 3 and 14
 # learn no low approach at any check. Then with this rule in train(), 5 trials each as in
 # RewardConfig's table: validation 0.99, low start 0.94 (0.79 0.96 0.97 0.95 0.99 0.99 1.00
-# 0.99 0.99 0.96 1.00 0.65), against 0.97 / 0.85 there. Reach only: transfer has no gripper
+# 0.99 0.99 0.96 1.00 0.65), against 0.97 / 0.85 there. The measurements in TRAIN_CONFIGS
+# above, tasks.RewardConfig, ddpg.DDPGConfig and experiments.Protocol came before this rule:
+# their "best check" broke ties to the later check. Reach only: transfer has no gripper
 # start, and end_to_end fails anyway.
 LOW_START_HEIGHTS = (0.12, 0.18, 0.25)
 LOW_STARTS = {
