@@ -48,8 +48,13 @@ class DDPGConfig:
                       0.27 (seeds 3, 4); 0.95 -> 0.94, 0.70, 0.86 (with the white
                       exploration noise of that time). (The reach shaping's own gamma,
                       tasks.RewardConfig.gamma, stays 0.99.)
-    tau:              soft target update rate (*: Tang et al. 0.01; 0.005 as TD3).
-    actor_lr:         Adam step size of the actor (*: Tang et al. 1e-5, too slow for 20k steps).
+    tau:              soft target update rate (Tang et al. 0.01). Measured on reach, hybrid,
+                      tuning seeds 3-14, validation / low start as in tasks.RewardConfig's
+                      table, with configs.LOW_STARTS: TD3's 0.005 (the former default) 0.99 /
+                      0.94 (low start per seed 0.65 to 1.00), 0.01 0.99 / 0.97 (0.86 to 1.00).
+    actor_lr:         Adam step size of the actor (*: Tang et al. 1e-5, too slow for 20k steps;
+                      3e-4 on reach's tuning seeds 3, 4: 0.87 / 0.29 against 0.97 / 0.88,
+                      measured with tau 0.005 and ties to the later check, then stopped).
     critic_lr:        Adam step size of the critic (*: Tang et al. 1e-4).
     batch_size:       transitions per update (*: Tang et al. 256; SPEC §5 sizes for 2 cores).
     buffer_size:      replay capacity in transitions (Tang et al.: 1e5).
@@ -97,7 +102,7 @@ class DDPGConfig:
     """
 
     gamma: float = 0.95
-    tau: float = 0.005
+    tau: float = 0.01
     actor_lr: float = 1e-4
     critic_lr: float = 3e-4
     batch_size: int = 128
