@@ -350,7 +350,7 @@ def load_training(path, protocol):
     """train()'s result from save_training(); ValueError if made with other settings."""
     header, arrays = read_checkpoint(path)
     task = header.get("meta", {}).get("task")
-    low_starts = header.get("low_starts", [])   # none before the tie-break: as transfer's now
+    low_starts = header.get("low_starts", [])   # none from before the tie-break, as transfer's still
     if task not in TASKS or "protocol" not in header or \
             training_settings(header["protocol"], task) != training_settings(protocol.to_dict(), task) or \
             header.get("env") != json.loads(json.dumps(env_settings(task))) or \
