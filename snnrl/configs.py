@@ -76,7 +76,8 @@ TRAIN_CONFIGS = {
 # training starts have 0.82 and 0.73). Nothing trains on them. They only break ties among
 # the checks that share the best training-environment success (SPEC §6, experiments.train):
 # most trainings score 1.00 there at many checks, and the weights behind those checks differ
-# where the start is low. Measured on tuning seeds 3-14, hybrid: every check's weights scored
+# where the start is low. Measured on tuning seeds 3-14, hybrid, with DDPGConfig.tau 0.005
+# (the default then; 0.01 came after, measured with this rule): every check's weights scored
 # afterwards on the 20 low-start tuning configurations and the 30 validation ones of
 # tasks.RewardConfig's table (none of them here or an evaluation one), 2 trials / 1 trial:
 #   ties to the later check (the rule before)   low start 0.85, validation 0.975
