@@ -161,7 +161,7 @@ def train(task, agent, seed, protocol=None, progress=None):
         curve["steps"].append(steps)
         curve["event"].append(info["event"])
         if (episode + 1) % protocol.select_every == 0 or episode + 1 == episodes:
-            rate = check_training_envs(task, learner, protocol.select_trials, jitter_rng)
+            rate = check_success(task, learner, configs, protocol.select_trials, jitter_rng)
             low = check_success(task, learner, LOW_STARTS[task], protocol.select_trials, low_rng)
             checks.append((episode + 1, rate))
             low_checks.append((episode + 1, low))
@@ -201,11 +201,6 @@ def digest(state):
         h.update(key.encode())
         h.update(np.ascontiguousarray(state[key]).tobytes())
     return h.hexdigest()[:16]
-
-
-def check_training_envs(task, learner, trials, rng):
-    """Noise-free success rate on the training environments, `trials` jittered runs each."""
-    return check_success(task, learner, TRAIN_CONFIGS[task], trials, rng)
 
 
 def check_success(task, learner, configs, trials, rng):
