@@ -3,8 +3,6 @@ check on the training environments, ties broken on the low starts (configs.LOW_S
 
 from dataclasses import replace
 
-import numpy as np
-
 from snnrl import experiments as E
 from snnrl.configs import LOW_STARTS
 
