@@ -55,6 +55,7 @@ class DDPGConfig:
                       In the default run (seeds 0-2, evaluation environments), reach: hybrid
                       0.951 with 0.005, 0.919 with 0.01 (seeds 1.00 1.00 0.85 / 1.00 0.76
                       1.00); DDPG 0.633 and 0.819. Within the spread over seeds both ways.
+                      The other measurements here were made with 0.005.
     actor_lr:         Adam step size of the actor (*: Tang et al. 1e-5, too slow for 20k steps;
                       3e-4 on reach's tuning seeds 3, 4: 0.87 / 0.29 against 0.97 / 0.88,
                       measured with tau 0.005 and ties to the later check, then stopped).
