@@ -57,7 +57,10 @@ class Protocol:
                       0.51 on reach (seeds 0.00, 0.53, 1.00; seed 0 times out in every trial).
     select_every:     episodes between noise-free checks on the training environments;
                       the best check's weights are the evaluated checkpoint (SPEC §6), ties
-                      broken on configs.LOW_STARTS.
+                      broken on configs.LOW_STARTS. Every 5 episodes, reach's tuning seeds 3-7
+                      (validation / low start as in tasks.RewardConfig's table): 0.98 / 0.90
+                      against 1.00 / 0.99 (the checks draw the training's jitter stream, so
+                      this changes the training too).
     select_trials:    trials per training environment (and per low start) in each check.
     update_every:     environment steps per gradient update, per task. end_to_end's
                       failing episodes run to the 400-step limit, so 400 episodes are up
