@@ -9,7 +9,6 @@ import os
 
 import numpy as np
 
-from snnrl.configs import LOW_STARTS
 from snnrl.energy import deep_energy, energy_table, spiking_energy
 from snnrl.experiments import AGENTS, summarise
 from snnrl.tasks import make_env
@@ -40,9 +39,10 @@ def task_metrics(runs):
             "seed_success": [f["success_mean"] for f in finals]}
     trains = [r["train"] for r in runs if r.get("train")]
     if trains:
-        metrics["training"] = {k: [t.get(k) for t in trains]   # older checkpoints: no low start
-                               for k in ("wall_s", "env_steps", "updates", "best_episode", "best_check",
-                                         "best_low_start_check")}
+        metrics["training"] = {k: [t[k] for t in trains]
+                               for k in ("wall_s", "env_steps", "updates", "best_episode", "best_check")}
+        # None where a task has no low starts, or a checkpoint is from before them
+        metrics["training"]["best_low_start_check"] = [t.get("best_low_start_check") for t in trains]
     return metrics
 
 
@@ -186,12 +186,12 @@ def training_section(metrics):
                              f"{', '.join(map(str, t['updates']))} | "
                              f"{', '.join(f'{w:.0f}' for w in t['wall_s'])} | "
                              f"{', '.join(map(str, t['best_episode']))} | "
-                             f"{low_start_text(task, t.get('best_low_start_check'))} |")
+                             f"{low_start_text(t['best_low_start_check'])} |")
     return "\n".join(lines) + "\n"
 
 
-def low_start_text(task, values):
-    if not LOW_STARTS[task] or not values or None in values:
+def low_start_text(values):
+    if not values or None in values:
         return "–"
     return ", ".join(f"{v:.2f}" for v in values)
 
