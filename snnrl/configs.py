@@ -50,7 +50,12 @@ TRAIN_CONFIGS = {
     #   B (-0.40, 0.29), seeds 3-6 0.82 / 0.53
     #   A (0.24, 0.31) too (both shallow), seeds 3-6, 8: 0.92 / 0.76 (here 0.98 / 0.82)
     # A shallow box B teaches the low approach where a training learns it, but trainings do
-    # not learn it reliably, so B stays here.
+    # not learn it reliably, so B stays here. Exploring starts instead (Sutton and Barto
+    # §5.3, tried outside the code): half the training episodes began with 1 to 12 steps of
+    # one held uniform random action, so that training meets low starts. Seeds 3-7 and 9
+    # (the six that finished), validation / low start 0.98 / 0.95 (low start per seed 0.76
+    # 0.93 0.99 1.00 1.00 1.00) against 0.99 / 0.97 (1.00 0.96 0.97 1.00 1.00 0.86) without,
+    # both with the tie-break below: not adopted.
     "reach": [
         {"start": (-0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
         {"start": (0.40, 0.65), "box": (-0.15, 0.25, 0.0), "goal": (0.25, 0.45)},

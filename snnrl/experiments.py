@@ -59,8 +59,15 @@ class Protocol:
                       the best check's weights are the evaluated checkpoint (SPEC §6), ties
                       broken on configs.LOW_STARTS. Every 5 episodes, reach's tuning seeds 3-7
                       (validation / low start as in tasks.RewardConfig's table): 0.98 / 0.90
-                      against 1.00 / 0.99 (the checks draw the training's jitter stream, so
-                      this changes the training too).
+                      against 1.00 / 0.99 (then the checks drew the training's jitter stream,
+                      so this changed the training too). Again on the same trainings (the
+                      weights kept every 5 episodes, each scored afterwards as a check would
+                      and on those sets, 2 trials each, seeds 3-12): every 5 0.99 / 0.97
+                      against every 10 0.99 / 0.98. The more checks, the more lucky ones
+                      (seed 5: 0.80 against 0.97). Picking each training's weights by the
+                      held-out low-start set itself would give 0.997 and 0.990: the rule
+                      already finds nearly the best weights a training has; what is left
+                      are trainings that never learn the low approach well.
     select_trials:    trials per training environment (and per low start) in each check.
     update_every:     environment steps per gradient update, per task. end_to_end's
                       failing episodes run to the 400-step limit, so 400 episodes are up
@@ -129,14 +136,16 @@ def train(task, agent, seed, protocol=None, progress=None):
     training environment; the weights of the best such check are kept as the checkpoint
     to evaluate, as Tang et al. did (SPEC §6), beside the final weights. Among checks with
     the same training success, the better one on the low starts over the training boxes
-    (configs.LOW_STARTS) wins, then the later one. Those low-start trials draw their own
-    random stream, so they leave the training itself as it was without them.
+    (configs.LOW_STARTS) wins, then the later one. The checks draw random streams of their
+    own and act without noise, so they leave the training as it would be without them
+    (with Bernoulli input spikes they do draw the actor's stream).
     `progress(dict)` is called after every episode.
     """
     check_choice("task", task, TASKS)
     protocol = protocol or Protocol()
     root = np.random.default_rng(seed)
-    agent_rng, env_rng, jitter_rng, low_rng = root.spawn(4)   # the first three as spawn(3)
+    # the checks draw streams of their own: how often they run leaves the training as it is
+    agent_rng, env_rng, jitter_rng, low_rng, check_rng = root.spawn(5)
     cfg = replace(protocol.ddpg, update_every=protocol.update_every[task])
     protocol = replace(protocol, ddpg=cfg)
     learner = make_agent(task, agent, protocol, agent_rng)
@@ -164,7 +173,7 @@ def train(task, agent, seed, protocol=None, progress=None):
         curve["steps"].append(steps)
         curve["event"].append(info["event"])
         if (episode + 1) % protocol.select_every == 0 or episode + 1 == episodes:
-            rate = check_success(task, learner, configs, protocol.select_trials, jitter_rng)
+            rate = check_success(task, learner, configs, protocol.select_trials, check_rng)
             low = check_success(task, learner, LOW_STARTS[task], protocol.select_trials, low_rng)
             checks.append((episode + 1, rate))
             low_checks.append((episode + 1, low))

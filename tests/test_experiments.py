@@ -45,3 +45,12 @@ def test_the_low_start_checks_leave_the_training_as_it_was(monkeypatch):
     assert without["low_start_checks"] == [(e, None) for e in (1, 2, 3, 4)]
     assert without["best_low_start_check"] is None and without["best_episode"] == max(
         e for e, r in without["checks"] if r == max(r for _, r in without["checks"]))
+
+
+def test_how_often_the_checks_run_leaves_the_training_as_it_was():
+    every = E.train("reach", "hybrid", 2, tiny_protocol())
+    fewer = E.train("reach", "hybrid", 2, replace(tiny_protocol(), select_every=3))
+    assert [e for e, _ in every["checks"]] == [1, 2, 3, 4]
+    assert [e for e, _ in fewer["checks"]] == [3, 4]      # every 3, and the last episode
+    assert every["updates"] == fewer["updates"] > 0 and every["curve"] == fewer["curve"]
+    assert E.digest(every["final_actor"]) == E.digest(fewer["final_actor"])
