@@ -187,7 +187,8 @@ def matmul(a, b):
     a2 = a.data[None, :] if a.ndim == 1 else a.data  # promote vectors as np.matmul does
     b2 = b.data[:, None] if b.ndim == 1 else b.data
     out2 = a2 @ b2
-    out = np.matmul(a.data, b.data)
+    # the same product, in np.matmul's output shape (a vector operand drops its axis)
+    out = out2 if a.ndim >= 2 and b.ndim >= 2 else np.matmul(a.data, b.data)
 
     def vjp(g):  # each side only if it is wanted: a critic's input needs no gradient
         g2 = g.reshape(out2.shape)

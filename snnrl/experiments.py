@@ -459,7 +459,8 @@ def training_job(task, agent, seed, protocol, out_dir, retrain=False, log=say, l
 def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=say, label=None):
     """Evaluate the best-check actor (records kept) and the final actor (summary only) on
     the evaluation environments; reuses saved records of the same actor and trials unless
-    the training is fresh."""
+    the training is fresh. Where the best check is the final one (every transfer and
+    end_to_end training of the default run) the final actor is not run a second time."""
     label = label or agent
     _, path = job_paths(out_dir, task, label, seed)
     key = {"trials": protocol.trials(task), "actor": digest(result["best_actor"])}
@@ -471,8 +472,12 @@ def evaluation_job(task, agent, seed, protocol, out_dir, result, fresh, log=say,
     tally = SpikeTally()
     best = load_actor(task, agent, result["best_actor"], protocol, rng)
     records = evaluate(task, best, key["trials"], seed, tally=tally)
-    final = load_actor(task, agent, result["final_actor"], protocol, rng)
-    extra = {**key, "final": summarise(evaluate(task, final, key["trials"], seed)),
+    if digest(result["final_actor"]) == key["actor"] and protocol.encoding == "deterministic":
+        final = summarise(records)   # the same weights, the same trials: the same records
+    else:   # other weights, or Bernoulli input spikes (drawn anew from the actor's stream)
+        final = load_actor(task, agent, result["final_actor"], protocol, rng)
+        final = summarise(evaluate(task, final, key["trials"], seed))
+    extra = {**key, "final": final,
              "spikes_per_action": [s.tolist() for s in tally.per_action()] if tally.sums else None,
              "actions": tally.actions}
     path.parent.mkdir(parents=True, exist_ok=True)

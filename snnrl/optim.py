@@ -12,25 +12,37 @@ class Adam:
         self.m = [np.zeros_like(p.data) for p in self.params]  # first-moment estimates
         self.v = [np.zeros_like(p.data) for p in self.params]  # second-moment estimates
         self.t = 0
+        # scratch arrays, one pair per parameter: step() allocates nothing (a hot path)
+        self.scratch = [(np.empty_like(p.data), np.empty_like(p.data)) for p in self.params]
 
     def zero_grad(self):
         for p in self.params:
             p.grad = None
 
     def step(self):
+        """One update of every parameter that has a gradient, Algorithm 1's formulas (in the
+        comments) written with out= into the scratch arrays, so nothing is allocated."""
         self.t += 1
         b1, b2 = self.beta1, self.beta2
         c1, c2 = 1.0 - b1 ** self.t, 1.0 - b2 ** self.t  # bias corrections
-        for p, m, v in zip(self.params, self.m, self.v):
+        for p, m, v, (a, b) in zip(self.params, self.m, self.v, self.scratch):
             if p.grad is None:
                 continue
             g = p.grad
+            np.multiply(g, 1 - b1, out=a)
             m *= b1
-            m += (1 - b1) * g                   # m_t = b1 m_{t-1} + (1 - b1) g_t
+            m += a                              # m_t = b1 m_{t-1} + (1 - b1) g_t
+            np.multiply(g, 1 - b2, out=a)
+            a *= g
             v *= b2
-            v += (1 - b2) * g * g               # v_t = b2 v_{t-1} + (1 - b2) g_t^2
-            m_hat, v_hat = m / c1, v / c2       # m^_t = m_t / (1 - b1^t), v^_t likewise
-            p.data -= self.lr * m_hat / (np.sqrt(v_hat) + self.eps)
+            v += a                              # v_t = b2 v_{t-1} + (1 - b2) g_t^2
+            np.divide(v, c2, out=a)             # v^_t = v_t / (1 - b2^t)
+            np.sqrt(a, out=a)
+            a += self.eps                       # sqrt(v^_t) + eps
+            np.divide(m, c1, out=b)             # m^_t = m_t / (1 - b1^t)
+            b *= self.lr
+            b /= a
+            p.data -= b                         # theta_t = theta_{t-1} - lr m^_t / (sqrt(v^_t) + eps)
 
     def state_dict(self):
         """Moments and step count, e.g. for a checkpoint."""

@@ -54,3 +54,22 @@ def test_how_often_the_checks_run_leaves_the_training_as_it_was():
     assert [e for e, _ in fewer["checks"]] == [3, 4]      # every 3, and the last episode
     assert every["updates"] == fewer["updates"] > 0 and every["curve"] == fewer["curve"]
     assert E.digest(every["final_actor"]) == E.digest(fewer["final_actor"])
+
+
+def test_a_final_actor_that_is_the_best_one_is_evaluated_once(tmp_path, monkeypatch):
+    protocol = replace(tiny_protocol(), eval_trials={"reach": 2})
+    result = E.train("reach", "ddpg", 0, protocol)
+    best = result["best_actor"]
+    calls = []
+    evaluate = E.evaluate
+    monkeypatch.setattr(E, "evaluate", lambda *a, **k: calls.append(a[1]) or evaluate(*a, **k))
+    same = {**result, "final_actor": best}
+    records, extra = E.evaluation_job("reach", "ddpg", 0, protocol, tmp_path, same, True, log=print)
+    assert len(calls) == 1
+    # what a second evaluation of the same weights gives, bit for bit
+    again = E.evaluate("reach", E.load_actor("reach", "ddpg", best, protocol, None), 2, 0)
+    assert extra["final"] == E.summarise(again) == E.summarise(records)
+    other = {**result, "final_actor": {k: v + 0.01 for k, v in best.items()}}
+    calls.clear()
+    E.evaluation_job("reach", "ddpg", 0, protocol, tmp_path / "other", other, True, log=print)
+    assert len(calls) == 2                          # other final weights: evaluated on their own
