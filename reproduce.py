@@ -173,15 +173,19 @@ def write_figures(runs, out, seeds):
 
 
 def update_readme(readme, tables):
-    """Replace README.md's Results section between its markers with the run's tables."""
+    """Replace README.md's Results section between its markers with the run's tables.
+    Returns what happened: "updated", "unchanged" (the same tables) or "no markers"."""
     from snnrl.report import write_atomic
     text = readme.read_text()
     if README_START not in text or README_END not in text:
-        return False
+        return "no markers"
     head, rest = text.split(README_START, 1)
     _, tail = rest.split(README_END, 1)
-    write_atomic(readme, f"{head}{README_START}\n{tables}\n{README_END}{tail}")
-    return True
+    new = f"{head}{README_START}\n{tables}\n{README_END}{tail}"
+    if new == text:
+        return "unchanged"
+    write_atomic(readme, new)
+    return "updated"
 
 
 def main(argv=None):
@@ -230,8 +234,9 @@ def main(argv=None):
     report.write_report(out / "REPORT.md", metrics, figures, command.strip())
     default_run = not (args.quick or args.episodes or args.trials or args.seeds not in (None, 3)) \
         and args.only == TASK_CHOICES and out.resolve() == Path("results").resolve()
-    if default_run and update_readme(Path(__file__).with_name("README.md"), report.results_tables(metrics)):
-        print("[run] README.md Results section updated", flush=True)
+    if default_run:
+        status = update_readme(Path(__file__).with_name("README.md"), report.results_tables(metrics))
+        print(f"[run] README.md Results section: {status}", flush=True)
     print(f"[run] done in {(time.time() - started) / 60:.1f} min: {out / 'REPORT.md'}", flush=True)
 
 

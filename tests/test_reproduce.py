@@ -193,3 +193,19 @@ def test_bad_flags_exit_with_status_2(flags, message):
     done = reproduce(*flags)
     assert done.returncode == 2
     assert message in done.stderr
+
+
+def test_the_readme_results_section_is_written_only_when_its_tables_change(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT))
+    import reproduce as R
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# title\n{R.README_START}\nold tables\n{R.README_END}\nrest\n")
+    assert R.update_readme(readme, "new tables") == "updated"
+    assert readme.read_text() == f"# title\n{R.README_START}\nnew tables\n{R.README_END}\nrest\n"
+    readme.touch()
+    stamp = readme.stat().st_mtime_ns
+    assert R.update_readme(readme, "new tables") == "unchanged"
+    assert readme.stat().st_mtime_ns == stamp       # not rewritten
+    plain = tmp_path / "PLAIN.md"
+    plain.write_text("no markers here\n")
+    assert R.update_readme(plain, "tables") == "no markers" and plain.read_text() == "no markers here\n"
