@@ -115,6 +115,22 @@ def run_all(calls, jobs, started, label):
     return results
 
 
+def machine_speed(steps=2000):
+    """Reach control steps per second on one core, random actions, resets included (what
+    benchmarks/bench_world.py counts): the wall times of a run scale with it, so the
+    report gives it beside them. Measured before the trainings start; other work on the
+    machine at the time lowers it, as it lengthens the run."""
+    import numpy as np
+    from snnrl.tasks import make_env
+    env, rng = make_env("reach", seed=0), np.random.default_rng(0)
+    env.reset()
+    start = time.perf_counter()
+    for action in rng.uniform(-1.0, 1.0, (steps, env.act_dim)):
+        if any(env.step(action)[2:4]):   # terminated or truncated
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
 # ---- outputs -------------------------------------------------------------------------
 
 def write_figures(runs, out, seeds):
@@ -211,7 +227,9 @@ def main(argv=None):
         calls += [(run_training, ("reach", agent, s, ablation_protocol(protocol, changes), out,
                                   args.retrain, label))
                   for label, (agent, changes) in ABLATIONS.items() for s in seeds]
-    print(f"[run] {len(calls)} trainings on {args.jobs} processes, output in {out}/", flush=True)
+    speed = machine_speed()
+    print(f"[run] {len(calls)} trainings on {args.jobs} processes, output in {out}/ "
+          f"(this machine: {speed:,.0f} reach control steps/s on one core)", flush=True)
     runs = run_all(calls, args.jobs, started, "trainings")
     if "chained" in args.only:
         runs.update(run_all([(run_chained, (a, s, protocol, out, args.retrain)) for a in AGENTS for s in seeds],
@@ -227,7 +245,7 @@ def main(argv=None):
     config = {"command": command.strip(), "quick": args.quick, "seeds": seeds, "only": list(args.only),
               "jobs": args.jobs, "ablations": args.ablations, "protocol": protocol.to_dict(),
               "env": {task: env_settings(task) for task in TASKS}}
-    metrics = report.build_metrics(grouped, protocol, config, time.time() - started)
+    metrics = report.build_metrics(grouped, protocol, config, time.time() - started, speed)
     if ablations:
         metrics["ablations"] = report.ablation_metrics(ablations, ABLATIONS)
     report.write_metrics(out / "metrics.json", metrics)

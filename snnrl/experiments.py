@@ -71,9 +71,12 @@ class Protocol:
     select_trials:    trials per training environment (and per low start) in each check.
     update_every:     environment steps per gradient update, per task. end_to_end's
                       failing episodes run to the 400-step limit, so 400 episodes are up
-                      to 160k steps; one update per 16 steps keeps the full run within
-                      30 min on 2 cores. Measured: with one per 4 steps (4x the updates)
-                      both agents also succeed in 0 of 500 evaluation trials, 3 seeds.
+                      to 160k steps; one update per 16 steps brought the full run from
+                      41 to 22.5 min on 2 cores, on a machine that ran reach in
+                      benchmarks/bench_world.py at 17,755 control steps/s (on one that
+                      runs it at 5,256 the full run takes 57.8 min). Measured: with one
+                      per 4 steps (4x the updates) both agents also succeed in 0 of 500
+                      evaluation trials, 3 seeds.
     ddpg:             the DDPG hyperparameters, the same for both agents.
     """
 

@@ -62,9 +62,12 @@ def energy_metrics(runs, protocol):
     return energy_table(hybrid, ddpg)
 
 
-def build_metrics(runs, protocol, config, wall_s):
-    """runs: {(task, agent): [per-seed run dicts]} -> the metrics.json dict (SPEC §8)."""
+def build_metrics(runs, protocol, config, wall_s, machine_speed=None):
+    """runs: {(task, agent): [per-seed run dicts]} -> the metrics.json dict (SPEC §8).
+    machine_speed: reach control steps/s on one core (reproduce.machine_speed)."""
     metrics = {"config": config, "wall_s": wall_s}
+    if machine_speed:
+        metrics["machine_speed"] = machine_speed
     for task in TABLE_TASKS:
         entries = {agent: task_metrics(runs[(task, agent)]) for agent in AGENTS if runs.get((task, agent))}
         if entries:
@@ -200,7 +203,10 @@ def write_report(path, metrics, figures, command):
     cfg = metrics["config"]
     text = "\n".join([
         "# snnrl results", "",
-        f"Produced by `{command}` in {metrics['wall_s'] / 60:.1f} min of wall time. "
+        f"Produced by `{command}` in {metrics['wall_s'] / 60:.1f} min of wall time"
+        + (f", on a machine that steps reach at {metrics['machine_speed']:,.0f} control steps/s on "
+           "one core (benchmarks/bench_world.py; wall times scale with it)"
+           if metrics.get("machine_speed") else "") + ". "
         f"Seeds: {', '.join(map(str, cfg['seeds']))}. Every number below is computed from this "
         "run's evaluation records (metrics.json); the paper's numbers are quoted beside them.", "",
         "Success: mean over trials and seeds per evaluation environment, then μ ± σ over the 10 "

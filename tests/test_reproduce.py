@@ -25,6 +25,7 @@ def reproduce(*args):
 def without_wall_clock(metrics):
     metrics = json.loads(json.dumps(metrics))
     metrics.pop("wall_s")
+    assert metrics.pop("machine_speed") > 0
     metrics["config"].pop("command")
     for task in ("reach", "transfer", "end_to_end"):
         for agent in metrics[task].values():
@@ -48,11 +49,14 @@ def test_every_output_is_written(first_run):
     assert "[reach hybrid seed 0] episode 2/2" in stdout   # progress is printed
     report = (out / "REPORT.md").read_text()
     assert "0.974 ± 0.040" in report and "Energy per action" in report
+    # the wall time comes with the machine's speed, which it scales with
+    assert "control steps/s on one core" in report and "this machine:" in stdout
 
 
 def test_metrics_layout(first_run):
     metrics = json.loads((first_run[0] / "metrics.json").read_text())
     assert isinstance(metrics["wall_s"], float) and metrics["config"]["seeds"] == [0]
+    assert metrics["machine_speed"] > 0
     from snnrl.tasks import env_settings   # the env settings the run trained under
     assert metrics["config"]["env"]["reach"] == json.loads(json.dumps(env_settings("reach")))
     for task in ("reach", "transfer", "end_to_end", "chained"):
