@@ -74,19 +74,22 @@ def lif_forward(current, ramp=False):
     """
     voltage, spikes = np.empty_like(current), np.empty_like(current)
     c = np.zeros_like(current[0])
-    v = np.zeros_like(current[0])
-    o = np.zeros_like(current[0])
-    for t in range(current.shape[0]):   # in place: the arrays of one step stay in cache
+    not_fired = np.empty_like(c)
+    for t in range(current.shape[0]):   # written straight into the outputs: no per-step copies
         c *= CURRENT_DECAY
         c += current[t]                  # c_t = 0.5 c_{t-1} + x_t W + b
-        v *= VOLTAGE_DECAY
-        v *= 1 - o
+        v = voltage[t]
+        if t == 0:
+            v[...] = 0.0                 # no step before: v_{t-1} = o_{t-1} = 0
+        else:
+            np.multiply(voltage[t - 1], VOLTAGE_DECAY, out=v)
+            np.subtract(1, spikes[t - 1], out=not_fired)
+            v *= not_fired
         v += c                           # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
         if ramp:
-            o = np.clip((v - V_TH + SURROGATE_HALF_WIDTH) * SURROGATE_SCALE, 0, 1)
+            np.clip((v - V_TH + SURROGATE_HALF_WIDTH) * SURROGATE_SCALE, 0, 1, out=spikes[t])
         else:
-            o = np.greater(v, V_TH).astype(current.dtype)   # o_t = H(v_t - V_th)
-        voltage[t], spikes[t] = v, o
+            np.greater(v, V_TH, out=spikes[t])   # o_t = H(v_t - V_th), as 0.0 / 1.0
     return voltage, spikes
 
 
@@ -111,15 +114,16 @@ def lif_backward(grad_spikes, voltage, spikes, detach_reset=False, grad_voltage=
     `grad_voltage` [B, n], if given, is a direct dL/dv_t added at every step (a loss on
     the mean voltage, see stbp()).
     """
+    T = grad_spikes.shape[0]
     grad_current = np.empty_like(grad_spikes)
     dv = np.zeros_like(grad_spikes[0])   # dL/dv_{t+1}
-    dc = np.zeros_like(grad_spikes[0])   # dL/dc_{t+1}
     h, k, gh = np.empty_like(dv), np.empty_like(dv), np.empty_like(dv)
-    for t in reversed(range(grad_spikes.shape[0])):   # in place, one step's arrays in cache
+    for t in reversed(range(T)):   # in place, one step's arrays in cache
         np.subtract(voltage[t], V_TH, out=h)
         np.abs(h, out=h)
         np.less(h, SURROGATE_HALF_WIDTH, out=h)       # h_t = 1/(2a) on |v_t - V_th| < a
-        h *= SURROGATE_SCALE
+        if SURROGATE_SCALE != 1.0:                    # (the height is 1 for a = 0.5)
+            h *= SURROGATE_SCALE
         np.subtract(1, spikes[t], out=k)              # k_t = 1 - o_t
         if not detach_reset:
             np.multiply(voltage[t], h, out=gh)
@@ -130,9 +134,12 @@ def lif_backward(grad_spikes, voltage, spikes, detach_reset=False, grad_voltage=
         dv += gh                                      # dL/dv_t = g_t h_t + k_t dL/dv_{t+1}
         if grad_voltage is not None:
             dv += grad_voltage                        #          + dL/dv_t|direct
-        dc *= CURRENT_DECAY
+        dc = grad_current[t]                          # dL/dI_t = dL/dc_t, so written there
+        if t == T - 1:
+            dc[...] = 0.0                             # dL/dc_{T+1} = 0
+        else:
+            np.multiply(grad_current[t + 1], CURRENT_DECAY, out=dc)
         dc += dv                                      # dL/dc_t = dL/dv_t + alpha dL/dc_{t+1}
-        grad_current[t] = dc                          # dL/dI_t = dL/dc_t
     return grad_current
 
 
