@@ -59,6 +59,11 @@ class DDPGConfig:
     actor_lr:         Adam step size of the actor (*: Tang et al. 1e-5, too slow for 20k steps;
                       3e-4 on reach's tuning seeds 3, 4: 0.87 / 0.29 against 0.97 / 0.88,
                       measured with tau 0.005 and ties to the later check, then stopped).
+                      Tried, not adopted: decaying it linearly to 1e-5 over the second half
+                      of reach's training (validation / low start, best check and final
+                      weights): seeds 3-8 0.97 / 0.93 and 0.86 / 0.56 constant against
+                      0.99 / 0.96 and 0.93 / 0.78 decayed, but seeds 9-13 0.94 / 0.69 and
+                      0.92 / 0.64 against 0.93 / 0.68 and 0.87 / 0.63.
     critic_lr:        Adam step size of the critic (*: Tang et al. 1e-4).
     batch_size:       transitions per update (*: Tang et al. 256; SPEC §5 sizes for 2 cores).
     buffer_size:      replay capacity in transitions (Tang et al.: 1e5).

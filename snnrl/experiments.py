@@ -76,7 +76,10 @@ class Protocol:
                       benchmarks/bench_world.py at 17,755 control steps/s (on one that
                       runs it at 5,256 the full run takes 57.8 min). Measured: with one
                       per 4 steps (4x the updates) both agents also succeed in 0 of 500
-                      evaluation trials, 3 seeds.
+                      evaluation trials, 3 seeds. Reach needs its update per step: with
+                      one per 2 steps (34% less training time), hybrid, tuning seeds 3-8,
+                      best check on validation / low starts (tasks.RewardConfig's table)
+                      0.78 / 0.48 against 0.97 / 0.93, still improving at the end.
     ddpg:             the DDPG hyperparameters, the same for both agents.
     """
 
