@@ -74,7 +74,7 @@ class Protocol:
                       to 160k steps; one update per 16 steps brought the full run from
                       41 to 22.5 min on 2 cores, on a machine that ran reach in
                       benchmarks/bench_world.py at 17,755 control steps/s (on one that
-                      runs it at 5,256 the full run takes 57.8 min). Measured: with one
+                      runs it at 5,992 the full run takes 50.3 min). Measured: with one
                       per 4 steps (4x the updates) both agents also succeed in 0 of 500
                       evaluation trials, 3 seeds. Reach needs its update per step: with
                       one per 2 steps (34% less training time), hybrid, tuning seeds 3-8,
