@@ -58,61 +58,23 @@ def parse_args(argv):
 
 
 def make_protocol(args):
+    from dataclasses import replace
+
     from snnrl.ddpg import DDPGConfig
     from snnrl.experiments import EVAL_TRIALS, Protocol
     if args.quick:
         protocol = Protocol(episodes_per_env=2, actor_hidden=(64, 64), select_every=2, select_trials=1,
-                            eval_trials={task: 2 for task in EVAL_TRIALS},
+                            eval_trials={task: 2 for task in EVAL_TRIALS}, chained_trials=2,
                             ddpg=DDPGConfig(critic_hidden=(64, 64), batch_size=32, warmup_steps=100,
                                             noise_decay_steps=1000))
     else:
         protocol = Protocol()
     if args.episodes:
-        protocol.episodes_per_env = args.episodes
+        protocol = replace(protocol, episodes_per_env=args.episodes)
     if args.trials:
-        protocol.eval_trials = {task: args.trials for task in EVAL_TRIALS}
+        protocol = replace(protocol, eval_trials={task: args.trials for task in EVAL_TRIALS},
+                           chained_trials=args.trials)
     return protocol
-
-
-# ---- jobs, run in worker processes -------------------------------------------------
-
-def run_training(task, agent, seed, protocol, out, retrain, label=None):
-    from snnrl.experiments import evaluation_job, training_job
-    result, fresh = training_job(task, agent, seed, protocol, out, retrain, label=label)
-    records, extra = evaluation_job(task, agent, seed, protocol, out, result, fresh or retrain, label=label)
-    summary = {k: v for k, v in result.items() if k not in ("best_actor", "final_actor")}
-    return (task, label or agent, seed), {"train": summary, "records": records, "extra": extra}
-
-
-def run_chained(agent, seed, protocol, out, fresh):
-    from snnrl.experiments import chained_job, job_paths, load_training
-    reach = load_training(job_paths(out, "reach", agent, seed)[0], protocol)
-    transfer = load_training(job_paths(out, "transfer", agent, seed)[0], protocol)
-    records, extra = chained_job(agent, seed, protocol, out, reach, transfer, fresh)
-    return ("chained", agent, seed), {"records": records, "extra": extra}
-
-
-def run_all(calls, jobs, started, label):
-    """Run (function, args) calls on `jobs` processes, printing progress; returns results."""
-    results = {}
-    if jobs == 1:
-        for fn, args in calls:
-            key, value = fn(*args)
-            results[key] = value
-            print(f"[run] {label} {len(results)}/{len(calls)} done, {(time.time() - started) / 60:.1f} min",
-                  flush=True)
-        return results
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as pool:
-        futures = [pool.submit(fn, *args) for fn, args in calls]
-        for future in as_completed(futures):
-            key, value = future.result()
-            results[key] = value
-            elapsed = time.time() - started
-            print(f"[run] {label} {len(results)}/{len(calls)} done, {elapsed / 60:.1f} min elapsed",
-                  flush=True)
-    return results
 
 
 def machine_speed(steps=2000):
@@ -191,7 +153,7 @@ def write_figures(runs, out, seeds):
 def update_readme(readme, tables):
     """Replace README.md's Results section between its markers with the run's tables.
     Returns what happened: "updated", "unchanged" (the same tables) or "no markers"."""
-    from snnrl.report import write_atomic
+    from snnrl.files import write_atomic
     text = readme.read_text()
     if README_START not in text or README_END not in text:
         return "no markers"
@@ -204,52 +166,101 @@ def update_readme(readme, tables):
     return "updated"
 
 
+def job_list(args, protocol, out, seeds):
+    """The run's jobs: trainings (longest first), their evaluations, the chained ones."""
+    from snnrl import jobs
+    from snnrl.experiments import ABLATIONS, AGENTS, ablation_protocol
+    train_tasks = [t for t in ("end_to_end", "transfer", "reach")
+                   if t in args.only or (t in ("reach", "transfer") and "chained" in args.only)]
+    variants = [(task, agent, None, protocol) for task in train_tasks for agent in AGENTS]
+    if args.ablations:
+        variants += [("reach", agent, label, ablation_protocol(protocol, changes))
+                     for label, (agent, changes) in ABLATIONS.items()]
+    trainings = [jobs.training_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds]
+    evaluations = [jobs.evaluation_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds
+                   if t in args.only or label]
+    chained = [jobs.chained_job(out, a, s, protocol) for a in AGENTS for s in seeds] \
+        if "chained" in args.only else []
+    return trainings + evaluations + chained
+
+
+def collect(results):
+    """{(task, label, seed): {"train", "records", "extra"}} from the jobs' results."""
+    runs = {}
+    for name, result in results.items():
+        if name[0] == "eval":
+            train = results[("train",) + name[1:]]
+            records, extra = result
+            runs[name[1:]] = {"train": {k: v for k, v in train.items() if k not in ("best_actor", "final_actor")},
+                              "records": records, "extra": extra}
+        elif name[0] == "chained":
+            runs[name] = {"records": result[0], "extra": result[1]}
+    return runs
+
+
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    if args.jobs > 1:  # one BLAS thread per process: the processes share the cores
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
-    from snnrl import report
-    from snnrl.configs import TASKS
-    from snnrl.experiments import ABLATIONS, AGENTS, ablation_protocol
-    from snnrl.tasks import env_settings
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"   # before numpy loads BLAS, here and in the workers (snnrl.blas)
+    from snnrl.executors import make_executor
+    from snnrl.files import FolderLock, FolderLocked
+    from snnrl.jobs import JobFailed, run_jobs
 
     started = time.time()
     protocol = make_protocol(args)
     seeds = list(range(args.seeds or (1 if args.quick else 3)))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    train_tasks = [t for t in ("end_to_end", "transfer", "reach")
-                   if t in args.only or (t in ("reach", "transfer") and "chained" in args.only)]
-    calls = [(run_training, (t, a, s, protocol, out, args.retrain))
-             for t in train_tasks for a in AGENTS for s in seeds]
-    if args.ablations:
-        calls += [(run_training, ("reach", agent, s, ablation_protocol(protocol, changes), out,
-                                  args.retrain, label))
-                  for label, (agent, changes) in ABLATIONS.items() for s in seeds]
-    speed = machine_speed()
-    print(f"[run] {len(calls)} trainings on {args.jobs} processes, output in {out}/ "
-          f"(this machine: {speed:,.0f} reach control steps/s on one core)", flush=True)
-    runs = run_all(calls, args.jobs, started, "trainings")
-    if "chained" in args.only:
-        runs.update(run_all([(run_chained, (a, s, protocol, out, args.retrain)) for a in AGENTS for s in seeds],
-                            args.jobs, started, "chained evaluations"))
+    try:
+        with FolderLock(out):
+            jobs = job_list(args, protocol, out, seeds)
+            speed = machine_speed()
+            print(f"[run] {sum(j.name[0] == 'train' for j in jobs)} trainings on {args.jobs} processes, "
+                  f"output in {out}/ (this machine: {speed:,.0f} reach control steps/s on one core)", flush=True)
+            executor = make_executor(args.jobs)
+            try:
+                results, redone = run_jobs(jobs, executor, args.retrain, started=started)
+            except BaseException:
+                executor.close(abandon=True)
+                raise
+            executor.close()
+            write_outputs(args, argv, protocol, out, seeds, collect(results), redone, speed, started)
+    except FolderLocked as err:
+        sys.exit(f"[run] {err}")
+    except KeyboardInterrupt:
+        print(f"\n[run] interrupted: the finished trainings and evaluations stay in {out}/; "
+              "the same command resumes from them", flush=True)
+        sys.exit(130)
+    except JobFailed as err:
+        sys.exit(f"[run] stopped: {err}")
+    except OSError as err:
+        sys.exit(f"[run] stopped: {err}")
+
+
+def write_outputs(args, argv, protocol, out, seeds, runs, redone, speed, started):
+    """Figures, metrics.json, REPORT.md and (a full default run) README's Results."""
+    from snnrl import report
+    from snnrl.configs import TASKS
+    from snnrl.experiments import ABLATIONS, AGENTS
+    from snnrl.tasks import env_settings
+
     ablations = {k: v for k, v in runs.items() if k[1] in ABLATIONS}
     runs = {k: v for k, v in runs.items() if k[0] in args.only and k[1] in AGENTS}
-
     figures = write_figures(runs, out, seeds)
     grouped = {}
     for (task, agent, seed), run in sorted(runs.items()):
         grouped.setdefault((task, agent), []).append(run)
-    command = "python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    config = {"command": command.strip(), "quick": args.quick, "seeds": seeds, "only": list(args.only),
+    command = ("python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
+    config = {"command": command, "quick": args.quick, "seeds": seeds, "only": list(args.only),
               "jobs": args.jobs, "ablations": args.ablations, "protocol": protocol.to_dict(),
               "env": {task: env_settings(task) for task in TASKS}}
     metrics = report.build_metrics(grouped, protocol, config, time.time() - started, speed)
     if ablations:
         metrics["ablations"] = report.ablation_metrics(ablations, ABLATIONS)
+    if redone:
+        metrics["redone"] = redone
     report.write_metrics(out / "metrics.json", metrics)
-    report.write_report(out / "REPORT.md", metrics, figures, command.strip())
+    report.write_report(out / "REPORT.md", metrics, figures, command)
     default_run = not (args.quick or args.episodes or args.trials or args.seeds not in (None, 3)) \
         and args.only == TASK_CHOICES and out.resolve() == Path("results").resolve()
     if default_run:

@@ -199,9 +199,11 @@ def spike(v, ramp=False):
     return op(out, (v,), lambda g: (g * surrogate(v.data),))
 
 
-def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=False):
-    """The same network as stbp(), step by step from autograd primitives (slow; a reference)."""
+def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=False, record=None):
+    """The same network as stbp(), step by step from autograd primitives (slow; a reference).
+    `record`, a list, receives each layer's spike arrays [T, B, n], as stbp()'s does."""
     x_t = [Tensor(s) for s in spikes]
+    layer_spikes = [np.asarray(spikes)]
     T = len(x_t)
     for W, b in zip(params[0::2], params[1::2]):
         c = v = o = Tensor(np.zeros((spikes.shape[1], W.shape[1]), W.dtype))
@@ -214,6 +216,9 @@ def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=Fa
             out_t.append(o)
             v_sum = v + v_sum
         x_t = out_t
+        layer_spikes.append(np.stack([o.data for o in out_t]))
+    if record is not None:
+        record[:] = layer_spikes
     total = x_t[0]
     for o in x_t[1:]:
         total = total + o
@@ -280,7 +285,8 @@ class SpikingActor:
         if fused:
             out = stbp(spikes, params, self.detach_reset, record=self.last_spikes, with_voltage=not rate_only)
         else:
-            out = run_composed(spikes, params, self.detach_reset, with_voltage=not rate_only)
+            out = run_composed(spikes, params, self.detach_reset, with_voltage=not rate_only,
+                               record=self.last_spikes)
         n = self.act_dim * self.population
         if self.decoding == "rate":
             # the output neurons' mean voltage - V_th plays the pre-activation: kept near

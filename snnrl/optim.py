@@ -43,7 +43,3 @@ class Adam:
             b *= self.lr
             b /= a
             p.data -= b                         # theta_t = theta_{t-1} - lr m^_t / (sqrt(v^_t) + eps)
-
-    def state_dict(self):
-        """Moments and step count, e.g. for a checkpoint."""
-        return {"t": self.t, "m": [m.copy() for m in self.m], "v": [v.copy() for v in self.v]}

@@ -10,6 +10,7 @@ agent missing, no successes, one-point paths) still give a figure: a report can
 always be written.
 """
 
+import io
 import os
 
 import numpy as np
@@ -21,6 +22,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 from matplotlib.ticker import AutoLocator
 
+from snnrl.files import write_atomic
+from snnrl.scene import draw_world
 from snnrl.world import BOX_SIZE, X_RANGE, Y_RANGE, World
 
 AGENT_STYLE = {"hybrid": ("tab:blue", "Hybrid DDPG"), "ddpg": ("tab:orange", "DDPG")}
@@ -39,16 +42,11 @@ def new_figure(size):
 
 
 def save(fig, path):
-    """Write fig to path atomically: a temporary file in the same folder, then os.replace."""
-    path = os.fspath(path)
-    tmp = path + ".tmp.png"
-    try:
-        fig.savefig(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+    """Write fig to path as a PNG, atomically (snnrl.files); returns the path."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    write_atomic(path, buffer.getvalue())
+    return os.fspath(path)
 
 
 def as_path(record):
@@ -234,9 +232,9 @@ def fig_elliptical(results_env, config, path, title, n_paths=10, rng_seed=0):
     fig = new_figure((7, 6))
     ax = fig.add_subplot()
     start = start_of(config)
-    World(start, config["box"]).draw(ax, view=(-0.55, 0.55, -0.05, 0.80))
+    draw_world(ax, World(start, config["box"]), view=(-0.55, 0.55, -0.05, 0.80))
     for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_locator(AutoLocator())     # World.draw hides the ticks: metres back
+        axis.set_major_locator(AutoLocator())     # draw_world hides the ticks: metres back
     paths = [as_path(r) for r in results_env]
     for j in np.random.default_rng(rng_seed).permutation(len(paths))[:n_paths]:
         ok = results_env[j]["success"]

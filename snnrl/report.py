@@ -11,6 +11,7 @@ import numpy as np
 
 from snnrl.energy import deep_energy, energy_table, spiking_energy
 from snnrl.experiments import AGENTS, summarise
+from snnrl.files import write_atomic
 from snnrl.tasks import make_env
 
 PAPER = {  # Tables 1 and 2 of the paper: (mean, std)
@@ -41,8 +42,7 @@ def task_metrics(runs):
     if trains:
         metrics["training"] = {k: [t[k] for t in trains]
                                for k in ("wall_s", "env_steps", "updates", "best_episode", "best_check")}
-        # None where a task has no low starts, or a checkpoint is from before them
-        metrics["training"]["best_low_start_check"] = [t.get("best_low_start_check") for t in trains]
+        metrics["training"]["best_low_start_check"] = [t["best_low_start_check"] for t in trains]
     return metrics
 
 
@@ -54,9 +54,9 @@ def energy_metrics(runs, protocol):
         return None
     per_layer = [np.mean([np.asarray(r["extra"]["spikes_per_action"][l]) for r in hybrid_runs], axis=0)
                  for l in range(len(hybrid_runs[0]["extra"]["spikes_per_action"]))]
-    pop = 10 if protocol.decoding == "population" else 1
-    sizes = (2 * env.obs_dim,) + tuple(protocol.actor_hidden) + (env.act_dim * pop,)
-    readout = env.act_dim * pop if protocol.decoding == "population" else 0
+    n_out = len(per_layer[-1])   # act_dim x the population per action (1 for rate decoding)
+    sizes = (2 * env.obs_dim,) + tuple(protocol.actor_hidden) + (n_out,)
+    readout = n_out if protocol.decoding == "population" else 0   # one MAC per output neuron
     hybrid = spiking_energy(sizes, protocol.timesteps, [c[None, :] for c in per_layer], readout)
     ddpg = deep_energy((env.obs_dim,) + tuple(protocol.actor_hidden) + (env.act_dim,))
     return energy_table(hybrid, ddpg)
@@ -101,13 +101,6 @@ def ablations_section(metrics):
                         f"{pm(e['success_mean'], e['success_std'])} | {pm(e['time_mean'], e['time_std'])} | "
                         f"{', '.join(f'{x:.2f}' for x in e['seed_success'])} |")
     return "\n".join(rows) + "\n"
-
-
-def write_atomic(path, text):
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def write_metrics(path, metrics):

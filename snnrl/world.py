@@ -36,10 +36,10 @@ Sensing is polled once per control step after the last substep (no Python callba
 during the step): per finger, contact with the box (bool) and the contact normal
 force (N). Knock (SPEC §2.2) and drop (SPEC §2.3) detection are built on it:
 `moved_beyond` and `World.lost_grip_steps`. `World.grasp` is the scripted grasp of
-paper §3.2. `World.draw` / `World.render` draw the scene with matplotlib (Agg).
+paper §3.2. snnrl.scene draws a World with matplotlib.
 
-Run `python -m snnrl.world [out.png]` to save a strip of a scripted
-reach -> grasp -> transfer episode (like the paper's Fig. 1).
+`python examples/world_strip.py` draws a scripted reach -> grasp -> transfer episode
+as a strip of frames (like the paper's Fig. 1).
 """
 
 import math
@@ -91,7 +91,8 @@ FRICTION_ARM = BOX_SIZE / 6.0 * (math.sqrt(2.0) + math.log(1.0 + math.sqrt(2.0))
 BOX_CAT, GRIPPER_CAT, RIM_CAT = 0b001, 0b010, 0b100
 
 
-def _clip(v, lo, hi):
+def clip(v, lo, hi):
+    """A float clipped to [lo, hi] (math on floats: no numpy on the physics' hot path)."""
     return lo if v < lo else hi if v > hi else v
 
 
@@ -233,7 +234,7 @@ class World:
     """
 
     def __init__(self, start=(0.0, 0.6), box=(0.0, 0.2, 0.0), opening=OPENING_MAX):
-        g = _clip(float(opening), 0.0, OPENING_MAX)
+        g = clip(float(opening), 0.0, OPENING_MAX)
         self.space = _space()
         self.xcar, self.ycar = _gantry(self.space, float(start[0]), float(start[1]))
         self._xdrive = _drive(self.space, self.xcar, 0, X_FORCE)
@@ -257,7 +258,7 @@ class World:
 
     @finger_target.setter
     def finger_target(self, g):
-        g = _clip(float(g), 0.0, OPENING_MAX)
+        g = clip(float(g), 0.0, OPENING_MAX)
         if g != self._finger_target:
             self._finger_target = g
             self._servo.groove_a = (-g, -1.0)
@@ -269,9 +270,9 @@ class World:
         # clamp the command at the joint limits. pymunk moves a body with its previous
         # velocity before solving the new one, so the step ends at q + u DT + 11 v DT
         # and the next step's first substep adds v DT: q + u DT + 12 v DT stays inside.
-        vx = _clip(_clip(ax, -1.0, 1.0) * MAX_SPEED, (X_RANGE[0] - q1 - u1 * DT) / CONTROL_DT,
+        vx = clip(clip(ax, -1.0, 1.0) * MAX_SPEED, (X_RANGE[0] - q1 - u1 * DT) / CONTROL_DT,
                    (X_RANGE[1] - q1 - u1 * DT) / CONTROL_DT)
-        vy = _clip(_clip(ay, -1.0, 1.0) * MAX_SPEED, (Y_RANGE[0] - q2 - u2 * DT) / CONTROL_DT,
+        vy = clip(clip(ay, -1.0, 1.0) * MAX_SPEED, (Y_RANGE[0] - q2 - u2 * DT) / CONTROL_DT,
                    (Y_RANGE[1] - q2 - u2 * DT) / CONTROL_DT)
         self._xdrive.velocity = (vx, 0.0)
         self._ydrive.velocity = (0.0, vy)
@@ -350,128 +351,3 @@ class World:
         for _ in range(settle_steps):
             self.step(0.0, 0.0)
         return self.holding
-
-    # -- drawing --
-
-    def draw(self, ax, goal=None, path=None, view=None):
-        """Draw the table, rails, gripper, box (and a goal, a grasp-point path) on ax;
-        view = (x0, x1, y0, y1) zooms in."""
-        from matplotlib.patches import Circle, Polygon, Rectangle
-
-        x0, x1, y0, y1 = TABLE
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fc="#e8dcc4", ec="#8b7355", lw=2))
-        ax.add_patch(Rectangle((X_RANGE[0], Y_RANGE[0]), X_RANGE[1] - X_RANGE[0],
-                               Y_RANGE[1] - Y_RANGE[0], fill=False, ec="#b0a080", ls="--", lw=0.8))
-        q1, _ = self.joints
-        gx, gy = self.grasp_xy
-        ax.plot([X_RANGE[0] - 0.05, X_RANGE[1] + 0.05], [RAIL_Y, RAIL_Y], color="#555", lw=4)
-        ax.plot([q1, q1], [RAIL_Y, gy + FINGER_ABOVE], color="#777", lw=3)
-        ax.add_patch(Rectangle((q1 - 0.03, RAIL_Y - 0.015), 0.06, 0.03, fc="#444"))
-        if path is not None and len(path) > 1:
-            xs, ys = zip(*path)
-            ax.plot(xs, ys, color="tab:red", lw=1.0, alpha=0.8)
-        if goal is not None:
-            ax.add_patch(Circle(goal, 0.012, fc="tab:green", ec="darkgreen", alpha=0.8))
-        ax.add_patch(Polygon(self._world_vertices(self.box_shape), fc="tab:pink", ec="k", lw=0.8))
-        for shape in list(self.ycar.shapes) + self.finger_shapes:
-            ax.add_patch(Polygon(self._world_vertices(shape), fc="#4a6fa5", ec="k", lw=0.6))
-        ends = [self.lever.local_to_world((0, s * LEVER_HALF)) for s in (-1, 1)]
-        ax.plot([e.x for e in ends], [e.y for e in ends], color="#223", lw=0.8, alpha=0.5)  # linkage
-        ax.plot([gx], [gy], marker="+", color="yellow", ms=6)
-        vx0, vx1, vy0, vy1 = view or (x0 - 0.03, x1 + 0.03, y0 - 0.03, RAIL_Y + 0.04)
-        ax.set_xlim(vx0, vx1)
-        ax.set_ylim(vy0, vy1)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
-        ax.set_yticks([])
-
-    @staticmethod
-    def _world_vertices(shape):
-        body = shape.body
-        return [tuple(body.local_to_world(v)) for v in shape.get_vertices()]
-
-    def render(self, goal=None, path=None, view=None, size=(480, 400)):
-        """RGB uint8 image (H, W, 3) of the scene, size = (W, H) pixels."""
-        return render_figure(lambda ax: self.draw(ax, goal=goal, path=path, view=view), size)
-
-
-def render_figure(draw, size=(480, 400), dpi=100):
-    """Call draw(ax) on a fresh Agg figure of size (W, H) pixels; return RGB uint8."""
-    import numpy as np
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
-    canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes((0, 0, 1, 1))
-    draw(ax)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
-
-
-# ---- a scripted reach -> grasp -> transfer episode (the PNG strip) --------------------
-
-def toward(current, target, gain=0.6):
-    """Proportional axis command in [-1, 1] that moves current towards target."""
-    return _clip(gain * (target - current) / (MAX_SPEED * CONTROL_DT), -1.0, 1.0)
-
-
-def scripted_episode(start=(-0.35, 0.62), box=(0.15, 0.18, 0.03), goal=(-0.20, 0.48)):
-    """Reach (x first, then down onto the box), grasp, carry to goal. Returns the world
-    and frames (label, whole scene, close-up of the gripper) taken at the phase changes."""
-    world = World(start, box)
-    path, frames = [world.grasp_xy], []
-
-    def snap(label):
-        gx, gy = world.grasp_xy
-        close_up = (gx - 0.09, gx + 0.09, gy - 0.06, gy + 0.09)
-        frames.append((label, world.render(goal=goal, path=path),
-                       world.render(goal=goal, path=path, view=close_up, size=(240, 200))))
-
-    def move_to(x, y, tolerance, x_only=False):
-        for _ in range(200):
-            gx, gy = world.grasp_xy
-            if math.hypot(x - gx, 0.0 if x_only else y - gy) <= tolerance:
-                return
-            world.step(toward(gx, x), 0.0 if x_only else toward(gy, y))
-            path.append(world.grasp_xy)
-
-    snap("start")
-    bx, by, _ = world.box_pose
-    move_to(bx, by, 0.001, x_only=True)       # x first,
-    snap("x aligned")
-    move_to(bx, by, 0.002)                    # then onto the box: the grasp pose
-    snap("grasp pose")
-    world.grasp()                             # close until both contacts fire
-    snap("grasped")
-    move_to(*goal, 0.005)                     # carry
-    snap("at goal")
-    return world, frames
-
-
-def save_strip(path="world_strip.png"):
-    """Save a PNG strip of `scripted_episode` (like the paper's Fig. 1): the whole
-    scene above, a close-up of the gripper below."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    _, frames = scripted_episode()
-    n = len(frames)
-    fig = Figure(figsize=(3.2 * n, 5.6), dpi=100)
-    FigureCanvasAgg(fig)
-    for i, (label, scene, close_up) in enumerate(frames):
-        top, bottom = fig.add_subplot(2, n, i + 1), fig.add_subplot(2, n, n + i + 1)
-        top.imshow(scene)
-        top.set_title(label, fontsize=10)
-        bottom.imshow(close_up)
-        top.axis("off")
-        bottom.axis("off")
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
-
-
-if __name__ == "__main__":
-    import sys
-
-    print(save_strip(sys.argv[1] if len(sys.argv) > 1 else "world_strip.png"))

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from snnrl.autograd import Tensor
-from snnrl.ddpg import DDPG, DDPGConfig, NStep, ReplayBuffer, soft_update
+from snnrl.ddpg import DDPG, DDPGConfig, ReplayBuffer, soft_update
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
 
@@ -83,30 +83,15 @@ def test_both_agents_learn_the_point_task(kind):
 def test_replay_buffer_wraps_and_samples():
     buf = ReplayBuffer(2, 1, capacity=5)
     for i in range(7):
-        buf.add([i, i], [i], float(i), [i + 1, i + 1], i == 6, 0.99)
+        buf.add([i, i], [i], float(i), [i + 1, i + 1], i == 6)
     assert len(buf) == 5 and buf.index == 2
     np.testing.assert_array_equal(buf.rew, [5, 6, 2, 3, 4])  # 0 and 1 overwritten
     np.testing.assert_array_equal(buf.terminated, [0, 1, 0, 0, 0])
-    obs, act, rew, next_obs, term, discount = buf.sample(1000, np.random.default_rng(0))
+    obs, act, rew, next_obs, term = buf.sample(1000, np.random.default_rng(0))
     assert obs.dtype == np.float32 and obs.shape == (1000, 2) and act.shape == (1000, 1)
     assert set(rew) == {2.0, 3.0, 4.0, 5.0, 6.0}
     np.testing.assert_array_equal(next_obs[:, 0], obs[:, 0] + 1)  # rows stay together
     np.testing.assert_array_equal(act[:, 0], rew)
-
-
-def test_n_step_returns_and_episode_ends():
-    """3-step: r_t + g r_{t+1} + g^2 r_{t+2}, bootstrapped with g^3; shorter at the end."""
-    nstep, g = NStep(3, 0.5), 0.5
-    out = [nstep.push(t, 0, float(t + 1), t + 1, False, False) for t in range(4)]
-    assert out[0] == [] and out[1] == []
-    assert out[2] == [(0, 0, 1 + g * 2 + g * g * 3, 3, False, g ** 3)]
-    assert out[3] == [(1, 0, 2 + g * 3 + g * g * 4, 4, False, g ** 3)]
-    end = nstep.push(4, 0, 5.0, 5, True, False)   # terminal: flush every pending start
-    assert end == [(2, 0, 3 + g * 4 + g * g * 5, 5, True, g ** 3),
-                   (3, 0, 4 + g * 5, 5, True, g ** 2), (4, 0, 5.0, 5, True, g)]
-    assert nstep.push(0, 0, 1.0, 1, False, True) == [(0, 0, 1.0, 1, False, g)]  # truncated
-    one = NStep(1, 0.9)
-    assert one.push(0, 0, 2.0, 1, False, False) == [(0, 0, 2.0, 1, False, 0.9)]
 
 
 def test_soft_update_formula():
@@ -146,13 +131,13 @@ def td_target_of(terminated):
     return q, q_next, losses["critic0"]
 
 
-def zero_actor_agent(seed, **config):
+def zero_actor_agent(seed, update_every=1, **config):
     """An agent whose actor outputs 0 everywhere, so an explored action is the noise itself."""
     rng = np.random.default_rng(seed)
     actor = MLP((1, 4, 1), "relu", "tanh", rng=rng)
     for p in actor.parameters():
         p.data[...] = 0.0
-    return DDPG(actor, 1, 1, DDPGConfig(critic_hidden=(4,), warmup_steps=0, **config), rng)
+    return DDPG(actor, 1, 1, DDPGConfig(critic_hidden=(4,), warmup_steps=0, **config), rng, update_every)
 
 
 def test_correlated_noise_is_the_ar1_recursion_and_restarts_each_episode():
@@ -242,8 +227,8 @@ def test_plain_config_switches_the_stabilisers_off():
 
 @pytest.mark.parametrize("field, value", [
     ("noise_theta", -0.1), ("noise_theta", 1.5), ("gamma", 0.0), ("gamma", 1.2), ("tau", 0.0),
-    ("actor_lr", float("nan")), ("critic_lr", -1e-3), ("reward_scale", 0.0), ("noise_start", -0.3),
-    ("batch_size", 0), ("batch_size", 2.5), ("policy_delay", True), ("n_step", 0),
+    ("actor_lr", float("nan")), ("critic_lr", -1e-3), ("noise_start", -0.3), ("twin_critics", 1),
+    ("batch_size", 0), ("batch_size", 2.5), ("policy_delay", True),
     ("warmup_steps", -1), ("buffer_size", 64), ("critic_hidden", ()), ("critic_hidden", (256, 0)),
 ])
 def test_config_refuses_bad_values_naming_the_field(field, value):

@@ -4,13 +4,15 @@ check on the training environments, ties broken on the low starts (configs.LOW_S
 from dataclasses import replace
 
 from snnrl import experiments as E
+from snnrl import jobs
 from snnrl.configs import LOW_STARTS
+from snnrl.records import digest
 
 
 def tiny_protocol():
     ddpg = replace(E.DDPGConfig(), critic_hidden=(16, 16), batch_size=16, warmup_steps=40)
     return E.Protocol(episodes_per_env=2, actor_hidden=(16, 16), select_every=1,
-                      select_trials=1, ddpg=ddpg)
+                      select_trials=1, ddpg=ddpg, eval_trials={"reach": 2, "transfer": 2, "end_to_end": 2})
 
 
 def test_ties_among_the_best_checks_go_to_the_better_low_start_check(monkeypatch):
@@ -31,7 +33,7 @@ def test_ties_among_the_best_checks_go_to_the_better_low_start_check(monkeypatch
     assert result["low_start_checks"] == [(1, 1.0), (2, 0.5), (3, 0.5), (4, 0.0)]
     # 2 and 3 tie on both: the later one; 4 ties on training only and loses
     assert (result["best_episode"], result["best_check"], result["best_low_start_check"]) == (3, 1.0, 0.5)
-    assert E.digest(result["best_actor"]) == E.digest(weights[2]) != E.digest(weights[1])
+    assert digest(result["best_actor"]) == digest(weights[2]) != digest(weights[1])
 
 
 def test_the_low_start_checks_leave_the_training_as_it_was(monkeypatch):
@@ -40,7 +42,7 @@ def test_the_low_start_checks_leave_the_training_as_it_was(monkeypatch):
     without = E.train("reach", "ddpg", 1, tiny_protocol())
     assert with_low["updates"] == without["updates"] > 0
     assert with_low["curve"] == without["curve"] and with_low["checks"] == without["checks"]
-    assert E.digest(with_low["final_actor"]) == E.digest(without["final_actor"])
+    assert digest(with_low["final_actor"]) == digest(without["final_actor"])
     assert all(0.0 <= r <= 1.0 for _, r in with_low["low_start_checks"])
     assert without["low_start_checks"] == [(e, None) for e in (1, 2, 3, 4)]
     assert without["best_low_start_check"] is None and without["best_episode"] == max(
@@ -53,23 +55,23 @@ def test_how_often_the_checks_run_leaves_the_training_as_it_was():
     assert [e for e, _ in every["checks"]] == [1, 2, 3, 4]
     assert [e for e, _ in fewer["checks"]] == [3, 4]      # every 3, and the last episode
     assert every["updates"] == fewer["updates"] > 0 and every["curve"] == fewer["curve"]
-    assert E.digest(every["final_actor"]) == E.digest(fewer["final_actor"])
+    assert digest(every["final_actor"]) == digest(fewer["final_actor"])
 
 
-def test_a_final_actor_that_is_the_best_one_is_evaluated_once(tmp_path, monkeypatch):
-    protocol = replace(tiny_protocol(), eval_trials={"reach": 2})
+def test_a_final_actor_that_is_the_best_one_is_evaluated_once(monkeypatch):
+    protocol = tiny_protocol()
     result = E.train("reach", "ddpg", 0, protocol)
     best = result["best_actor"]
     calls = []
     evaluate = E.evaluate
-    monkeypatch.setattr(E, "evaluate", lambda *a, **k: calls.append(a[1]) or evaluate(*a, **k))
+    monkeypatch.setattr(jobs, "evaluate", lambda *a, **k: calls.append(a[1]) or evaluate(*a, **k))
     same = {**result, "final_actor": best}
-    records, extra = E.evaluation_job("reach", "ddpg", 0, protocol, tmp_path, same, True, log=print)
+    records, extra = jobs.evaluation_work("reach", "ddpg", 0, protocol, "ddpg", same, log=print)
     assert len(calls) == 1
     # what a second evaluation of the same weights gives, bit for bit
     again = E.evaluate("reach", E.load_actor("reach", "ddpg", best, protocol, None), 2, 0)
     assert extra["final"] == E.summarise(again) == E.summarise(records)
     other = {**result, "final_actor": {k: v + 0.01 for k, v in best.items()}}
     calls.clear()
-    E.evaluation_job("reach", "ddpg", 0, protocol, tmp_path / "other", other, True, log=print)
+    jobs.evaluation_work("reach", "ddpg", 0, protocol, "ddpg", other, log=print)
     assert len(calls) == 2                          # other final weights: evaluated on their own

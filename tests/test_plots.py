@@ -115,8 +115,8 @@ def test_training_curves(tmp_path):
 
 
 def test_a_failed_save_leaves_no_file(tmp_path, monkeypatch):
-    def broken(self, path, **kw):
-        open(path, "wb").write(b"half")
+    def broken(self, buffer, **kw):
+        buffer.write(b"half a png")
         raise OSError("disk full")
     monkeypatch.setattr(plots.Figure, "savefig", broken)
     with pytest.raises(OSError):

@@ -94,7 +94,8 @@ def test_training_settings_ignore_what_does_not_shape_the_training():
     from dataclasses import replace
 
     from snnrl.ddpg import DDPGConfig
-    from snnrl.experiments import Protocol, training_settings
+    from snnrl.experiments import Protocol
+    from snnrl.records import training_settings
     base = Protocol()
     other_eval = replace(base, eval_trials={"reach": 3, "transfer": 3, "end_to_end": 3},
                          update_every={"reach": 1, "transfer": 1, "end_to_end": 32})
@@ -122,8 +123,8 @@ def test_ablations_change_only_what_they_name():
 def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_resumed(tmp_path, monkeypatch):
     from snnrl import tasks
     from snnrl.configs import LOW_STARTS, TRAIN_CONFIGS
-    from snnrl.ddpg import read_checkpoint, save_npz_atomic
-    from snnrl.experiments import Protocol, load_training, save_training
+    from snnrl.experiments import Protocol
+    from snnrl.records import load_training, save_training
     state = {"w": np.zeros(2, np.float32)}
     paths = {}
     for task in ("reach", "transfer"):
@@ -136,7 +137,7 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer does not observe the gain
     monkeypatch.undo()
-    for change in ({"clearance_penalty": 15.0}, {"am_y": 3.0}):   # reach's constants (REACH_ONLY)
+    for change in ({"far_edge": 0.03}, {"am_y": 3.0}):   # reach's constants (REACH_ONLY)
         monkeypatch.setattr(tasks, "RewardConfig", functools.partial(tasks.RewardConfig, **change))
         with pytest.raises(ValueError, match="trained with other settings"):
             load_training(paths["reach"], Protocol())
@@ -159,17 +160,10 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())
     monkeypatch.undo()
-    for task, path in paths.items():                    # from before the tie-break: no low starts
-        header, arrays = read_checkpoint(path)
-        del header["low_starts"]
-        save_npz_atomic(path, {**arrays, "header": np.array(json.dumps(header))})
-    with pytest.raises(ValueError, match="trained with other settings"):
-        load_training(paths["reach"], Protocol())
-    load_training(paths["transfer"], Protocol())        # transfer had none to break ties with
 
 
 def test_progress_lines_are_written_whole(monkeypatch):
-    from snnrl.experiments import progress_printer
+    from snnrl.jobs import progress_printer
     writes = []
 
     class Stdout:
@@ -181,7 +175,8 @@ def test_progress_lines_are_written_whole(monkeypatch):
 
     monkeypatch.setattr(sys, "stdout", Stdout())
     progress_printer("[reach hybrid seed 0]", every=1)(
-        {"episode": 1, "episodes": 2, "success": True, "elapsed": 1.0, "checks": []})
+        {"episode": 1, "episodes": 2, "success": True, "elapsed": 1.0, "checks": [],
+         "low_start_checks": []})
     assert len(writes) == 2 and writes[1] is None        # one write, then the flush
     assert writes[0].startswith("[reach hybrid seed 0] episode 1/2") and writes[0].endswith("\n")
     assert writes[0].count("\n") == 1

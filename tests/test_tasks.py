@@ -1,7 +1,6 @@
 """Tests of the reach / transfer / end_to_end environments (SPEC §4, §2, §7)."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -256,15 +255,8 @@ def test_opening_the_fingers_during_transfer_is_a_drop():
 def reach_terms(info, r=R):
     (gx, gy), (bx, by) = info["gripper_xy"], info["box_xy"]
     dx, dy = abs(bx - gx), abs(by - gy)
-    if dx <= r.d_th:
-        phi = r.R_goal / 2 if gy > by else 0.0      # SPEC §2.4: the corridor above the box
-    else:                                           # RewardConfig: low beside the box (option)
-        beside = min(1.0, (dx - r.d_th) / r.clearance_ramp) if r.clearance_ramp else 1.0
-        phi = -r.clearance_penalty * beside * max(0.0, r.clearance - (gy - by)) / r.clearance
+    phi = r.R_goal / 2 if dx <= r.d_th and gy > by else 0.0   # SPEC §2.4: the corridor above the box
     return dx, dy, phi
-
-
-CLEAR = replace(R, clearance_penalty=15.0)          # the clearance option switched on
 
 
 def test_reach_reward_is_algorithm_1_with_potential_shaping():
@@ -302,41 +294,6 @@ def test_reach_corridor_below_the_box_centre_pays_no_potential():
     assert not terminated and not info["collinear"] and (phi0, phi1) == (15.0, 0.0)
     assert info["gripper_xy"][1] < info["box_xy"][1] - R.collinear_band
     assert reward == R.am_x * (dx0 - dx1) + R.am_y * (dy0 - dy1) + (R.gamma * phi1 - phi0)
-
-
-def test_reach_potential_falls_when_low_beside_the_box():
-    r = CLEAR
-    env = make_env("reach", clearance_penalty=r.clearance_penalty)
-    # 10 cm beside the box (the fingers pass it), 25 cm above it: descend to about 5 cm
-    # above it, then rise back above the 15 cm clearance
-    _, info = env.reset(options={"start": (0.1, 0.45), "box": (0.0, 0.2, 0.0)})
-    phis, descent_rewards = [], []
-    for action in [(0.0, -0.9)] * 9 + [(0.0, 0.9)] * 9:
-        dx0, dy0, phi0 = reach_terms(info, r)
-        _, reward, terminated, _, info = env.step(action)
-        dx1, dy1, phi1 = reach_terms(info, r)
-        assert not terminated and dx1 > r.d_th + r.clearance_ramp   # the whole fall applies
-        assert reward == r.am_x * (dx0 - dx1) + r.am_y * (dy0 - dy1) + (r.gamma * phi1 - phi0)
-        phis.append(phi1)
-        if action[1] < 0 and phi1 < 0:
-            descent_rewards.append(reward)
-    assert phis[0] == 0.0 and min(phis) < -8.0 and phis[-1] == 0.0
-    assert descent_rewards and max(descent_rewards) < 0.0   # the fall outweighs am_y's pay
-
-
-def test_reach_potential_falls_gradually_beyond_the_corridor_edge():
-    r = CLEAR
-    env = make_env("reach", clearance_penalty=r.clearance_penalty)
-    # 5 mm above the box centre, just inside the corridor: one slow step out of it
-    _, info = env.reset(options={"start": (0.009, 0.205), "box": (0.0, 0.2, 0.0)})
-    dx0, dy0, phi0 = reach_terms(info, r)
-    _, reward, terminated, _, info = env.step([0.4, 0.0])
-    dx1, dy1, phi1 = reach_terms(info, r)
-    assert not terminated and phi0 == r.R_goal / 2 and r.d_th < dx1 < r.d_th + r.clearance_ramp
-    height = info["gripper_xy"][1] - info["box_xy"][1]
-    full = -r.clearance_penalty * (r.clearance - height) / r.clearance   # the whole fall there
-    assert full < phi1 < 0.0 and phi1 == pytest.approx(full * (dx1 - r.d_th) / r.clearance_ramp)
-    assert reward == r.am_x * (dx0 - dx1) + r.am_y * (dy0 - dy1) + (r.gamma * phi1 - phi0)
 
 
 def test_reach_observation_is_eq3_with_the_documented_scaling():

@@ -1,6 +1,7 @@
 """Tests of the pymunk gantry world (SPEC §3)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -140,19 +141,22 @@ def test_render_and_draw():
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    from snnrl.scene import draw_world, render_world
     w = W.World()
-    image = w.render(goal=(0.2, 0.4))
+    image = render_world(w, goal=(0.2, 0.4))
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
     assert image.std() > 0
     fig = Figure()
     FigureCanvasAgg(fig)
-    w.draw(fig.add_subplot(), goal=(0.2, 0.4), path=[(0, 0.6), (0.1, 0.5)])
+    draw_world(fig.add_subplot(), w, goal=(0.2, 0.4), path=[(0, 0.6), (0.1, 0.5)])
 
 
-def test_strip_of_a_scripted_episode(tmp_path):
-    world, frames = W.scripted_episode()
+def test_strip_of_a_scripted_episode(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
+    import world_strip
+    world, frames = world_strip.scripted_episode()
     assert [label for label, _, _ in frames] == ["start", "x aligned", "grasp pose", "grasped", "at goal"]
     assert world.holding and math.dist(world.grasp_xy, (-0.20, 0.48)) <= 0.005
     assert all(scene.dtype == np.uint8 and close_up.ndim == 3 for _, scene, close_up in frames)
-    W.save_strip(tmp_path / "strip.png")
+    world_strip.save_strip(tmp_path / "strip.png")
     assert (tmp_path / "strip.png").stat().st_size > 10_000

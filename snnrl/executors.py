@@ -1,0 +1,105 @@
+"""Where a run's jobs execute (SPEC §14): one interface, `submit` / `wait_first` /
+`cancel` / `close` and a `log` the jobs print through, behind which stand this process
+(one job at a time), a pool of local worker processes, or a Dask cluster (snnrl.cluster).
+
+Local workers live no longer than their run: each asks the kernel to kill it when its
+parent dies (Linux's PR_SET_PDEATHSIG), and, everywhere, a watchdog thread ends it once
+its parent is gone, so a `kill -9` of reproduce.py leaves no worker holding memory.
+Every worker, and this process while it runs a job, uses one BLAS thread (snnrl.blas).
+"""
+
+import concurrent.futures as cf
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+
+from snnrl import blas
+
+PR_SET_PDEATHSIG = 1     # linux/prctl.h
+
+
+def say(line):
+    """The line and its newline in one write, flushed: lines of two workers never mix."""
+    sys.stdout.write(line + "\n")
+    sys.stdout.flush()
+
+
+def _die_with(parent):
+    """End this process when `parent` is gone, however it ended."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        except (OSError, AttributeError):
+            pass
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _worker_start(parent):
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the run's to handle
+    _die_with(parent)
+    blas.set_threads(1)
+
+
+class InlineExecutor:
+    """Runs each job at once, in this process (`--jobs 1`)."""
+
+    log = staticmethod(say)
+
+    def submit(self, fn, *args):
+        future = cf.Future()
+        with blas.single_thread():
+            try:
+                future.set_result(fn(*args))
+            except Exception as err:
+                future.set_exception(err)
+        return future
+
+    def wait_first(self, futures):
+        return [f for f in futures if f.done()]
+
+    def cancel(self, futures):
+        pass
+
+    def close(self, abandon=False):
+        pass
+
+
+class LocalExecutor:
+    """A pool of `jobs` forked worker processes on this machine."""
+
+    log = staticmethod(say)
+
+    def __init__(self, jobs):
+        self.pool = cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"),
+                                           initializer=_worker_start, initargs=(os.getpid(),))
+
+    def submit(self, fn, *args):
+        return self.pool.submit(fn, *args)
+
+    def wait_first(self, futures):
+        return cf.wait(futures, return_when=cf.FIRST_COMPLETED).done
+
+    def cancel(self, futures):
+        for future in futures:
+            future.cancel()
+
+    def close(self, abandon=False):
+        """Stop the workers: once idle, or at once (`abandon`: jobs still running are lost)."""
+        if abandon:
+            for process in list((self.pool._processes or {}).values()):
+                if process.is_alive():
+                    process.kill()
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def make_executor(jobs):
+    return InlineExecutor() if jobs == 1 else LocalExecutor(jobs)

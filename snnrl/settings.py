@@ -1,0 +1,44 @@
+"""Validation for the configuration dataclasses (DDPGConfig, Protocol, RewardConfig): a
+value that would train silently wrong is refused at construction, naming its field."""
+
+import math
+import numbers
+
+
+def check_fields(config, rules):
+    """rules: {field: (predicate, what it must be)}; ValueError for the first that fails."""
+    for name, (ok, want) in rules.items():
+        value = getattr(config, name)
+        if not ok(value):
+            raise ValueError(f"{type(config).__name__}.{name} must be {want}, got {value!r}")
+
+
+def positive_int(v):
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 1
+
+
+def whole(v):
+    """An integer >= 0."""
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 0
+
+
+def real(v):
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def at_least(low):
+    return lambda v: real(v) and v >= low
+
+
+def positive(v):
+    return real(v) and v > 0
+
+
+def fraction(v):
+    """In (0, 1]."""
+    return real(v) and 0 < v <= 1
+
+
+def widths(v):
+    """A non-empty sequence of positive integers (layer sizes)."""
+    return isinstance(v, (tuple, list)) and len(v) > 0 and all(map(positive_int, v))
