@@ -203,7 +203,7 @@ def main(argv=None):
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"   # before numpy loads BLAS, here and in the workers (snnrl.blas)
     from snnrl.executors import make_executor
-    from snnrl.files import FolderLock, FolderLocked
+    from snnrl.files import FolderLock, FolderLocked, remove_stale_temporaries
     from snnrl.jobs import JobFailed, run_jobs
 
     started = time.time()
@@ -213,6 +213,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     try:
         with FolderLock(out):
+            remove_stale_temporaries(out)
             jobs = job_list(args, protocol, out, seeds)
             speed = machine_speed()
             print(f"[run] {sum(j.name[0] == 'train' for j in jobs)} trainings on {args.jobs} processes, "

@@ -98,6 +98,17 @@ def read_npz(path, format, require=()):
     return header, arrays
 
 
+def remove_stale_temporaries(folder):
+    """Delete the temporary files that writers killed mid-write left under folder (their
+    pid, in the name, is dead): the files they were writing were never replaced."""
+    for root, _, names in os.walk(folder):
+        for name in names:
+            parts = name.rsplit(".", 2)
+            if name.startswith(".") and len(parts) == 3 and parts[2] == "tmp" and parts[1].isdigit() \
+                    and not _alive(int(parts[1])):
+                os.remove(os.path.join(root, name))
+
+
 class FolderLocked(RuntimeError):
     """Another live process holds the folder's lock."""
 

@@ -151,6 +151,15 @@ def results_tables(metrics):
     return "\n".join(lines)
 
 
+def redone_section(redone):
+    """The jobs redone because their file could not be read (snnrl.jobs.reuse)."""
+    return ["## Files redone", "", "These files could not be read back; each was kept aside under the "
+            "name given and its job was done again:", "",
+            "| job | file | what was wrong | kept as |", "|---|---|---|---|",
+            *[f"| {r['job']} | `{r['path']}` | {r['reason']} | `{os.path.basename(r['kept_as'])}` |"
+              for r in redone], ""]
+
+
 def energy_section(metrics):
     e = metrics.get("energy")
     if not e:
@@ -212,6 +221,7 @@ def write_report(path, metrics, figures, command):
         *(["## Ablations", "", "Variants trained with the same budget and seeds "
             "(`reproduce.py --ablations`); \"plain\" is DDPG without the TD3 stabilisers.", "",
             ablations_section(metrics)] if metrics.get("ablations") else []),
+        *(redone_section(metrics["redone"]) if metrics.get("redone") else []),
         "## Energy per action (SPEC §9)", "", energy_section(metrics),
         "## Training", "",
         f"Budget: {cfg['protocol']['episodes_per_env']} episodes per training environment "

@@ -236,3 +236,118 @@ def test_config_refuses_bad_values_naming_the_field(field, value):
         DDPGConfig(**{field: value})
     with pytest.raises(ValueError, match=rf"DDPGConfig\.{field} must be"):   # a checkpoint's too
         DDPGConfig.from_dict({**DDPGConfig().to_dict(), field: value})
+
+
+# ---- TD3's stabilisers and the pre-activation penalty (DDPG.update, _actor_step) --------
+
+class FixedActor:
+    """mu(s) = a fixed action for every state (no parameters that learn)."""
+
+    def __init__(self, action):
+        self.action = np.float32(action)
+        self.weight = Tensor(np.zeros((1, 1), np.float32), requires_grad=True)
+        self.preactivation = None
+
+    def __call__(self, obs):
+        return Tensor(np.full((len(obs), 1), self.action, np.float32)) + self.weight * 0.0
+
+    def parameters(self):
+        return [self.weight]
+
+    def state_dict(self):
+        return {"weight": self.weight}
+
+
+def set_critic(critic, action_gain, offset):
+    """Q(s, a) = action_gain * a + offset for a in [-1, 1], as a ReLU MLP with one unit."""
+    first, last = critic.layers
+    first.weight.data[...] = [[0.0], [action_gain]]       # rows: obs, action
+    first.bias.data[...] = 2.0 * abs(action_gain)         # keeps the ReLU on for |a| <= 1
+    last.weight.data[...] = 1.0
+    last.bias.data[...] = offset - 2.0 * abs(action_gain)
+
+
+def target_of(agent):
+    """The critic's regression target y of one transition (s=0, a=0, r=1, s'=1, not terminal),
+    read from the loss of a critic whose estimate is 0 and which does not learn."""
+    set_critic(agent.critics[0], 0.0, 0.0)
+    one = np.ones((1, 1), np.float32)
+    losses = agent.update(0 * one, 0 * one, np.array([1.0], np.float32), one, np.array([0.0], np.float32))
+    return np.sqrt(losses["critic0"])
+
+
+def td3_agent(action=0.0, **config):
+    settings = dict(critic_hidden=(1,), critic_lr=0.0, actor_lr=0.0, target_noise=0.0,
+                    policy_delay=1000)   # no soft update moves the targets between calls
+    return DDPG(FixedActor(action), 1, 1, DDPGConfig(**{**settings, **config}), np.random.default_rng(0))
+
+
+def test_twin_critics_bootstrap_from_the_smaller_target_estimate():
+    agent = td3_agent()
+    set_critic(agent.target_critics[0], 0.0, 3.0)
+    set_critic(agent.target_critics[1], 0.0, 1.0)
+    gamma = agent.config.gamma
+    np.testing.assert_allclose(target_of(agent), 1.0 + gamma * 1.0, rtol=1e-6)   # y = r + gamma min(Q1', Q2')
+    set_critic(agent.target_critics[1], 0.0, 5.0)
+    np.testing.assert_allclose(target_of(agent), 1.0 + gamma * 3.0, rtol=1e-6)
+    single = td3_agent(twin_critics=False)
+    set_critic(single.target_critics[0], 0.0, 3.0)
+    assert len(single.critics) == 1
+    np.testing.assert_allclose(target_of(single), 1.0 + gamma * 3.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("eps, expected", [(10.0, 1.0), (-10.0, 0.3), (0.1, 0.9)])
+def test_target_smoothing_clips_the_noise_then_the_action(eps, expected):
+    """a' = clip(mu'(s') + clip(eps, -c, c), -1, 1) with mu' = 0.8, c = 0.5 (TD3)."""
+    agent = td3_agent(action=0.8, target_noise=0.2, target_noise_clip=0.5)
+    for critic in agent.target_critics:
+        set_critic(critic, 1.0, 0.0)                      # Q'(s', a') = a': y reads a' off
+    class Draws:                                          # the smoothing noise, drawn as eps
+        def normal(self, loc, scale, size):
+            return np.full(size, eps)
+    agent.rng = Draws()
+    np.testing.assert_allclose(target_of(agent), 1.0 + agent.config.gamma * expected, rtol=1e-6)
+
+
+def test_the_actor_and_the_targets_update_every_policy_delay_critic_updates():
+    agent = small_agent("ddpg", seed=4, policy_delay=3)
+    env = Point(agent.rng)
+    obs = env.reset()
+    for _ in range(300):                                  # fill past warm-up
+        action = agent.rng.uniform(-1, 1, 1).astype(np.float32)
+        next_obs, reward, terminated, truncated = env.step(action)
+        agent.buffer.add(obs, action, reward, next_obs, terminated)
+        obs = env.reset() if terminated or truncated else next_obs
+    cadence = []
+    for _ in range(9):
+        actor_before = [p.data.copy() for p in agent.actor.parameters()]
+        target_before = agent.target_critics[0].parameters()[0].data.copy()
+        losses = agent.update(*agent.buffer.sample(32, agent.rng))
+        actor_moved = any(not np.array_equal(b, p.data) for b, p in zip(actor_before, agent.actor.parameters()))
+        target_moved = not np.array_equal(target_before, agent.target_critics[0].parameters()[0].data)
+        cadence.append((actor_moved, target_moved, "actor" in losses))
+    assert cadence == [(k % 3 == 2,) * 3 for k in range(9)]
+
+
+def test_the_preactivation_penalty_adds_its_exact_gradient():
+    """With a critic that ignores the action, the actor's gradient is that of
+    preact_penalty * mean(z^2), z = the deep actor's pre-tanh output (float64 check)."""
+    rng = np.random.default_rng(0)
+    actor = MLP((3, 5, 2), "relu", "tanh", rng=rng, dtype=np.float64)
+    agent = DDPG(actor, 3, 2, DDPGConfig(critic_hidden=(4,), actor_lr=0.0, preact_penalty=0.7), rng)
+    for p in agent.critics[0].parameters():
+        p.data[...] = 0.0                                  # Q = 0 for every action
+    obs = rng.uniform(-1, 1, (6, 3))
+    agent._actor_step(obs)
+    last = actor.layers[-1]
+
+    def penalty(bias):
+        hidden = np.maximum(obs @ actor.layers[0].weight.data + actor.layers[0].bias.data, 0)
+        z = hidden @ last.weight.data + bias
+        return 0.7 * np.mean(z ** 2)
+
+    h = 1e-6
+    numeric = [(penalty(last.bias.data + h * e) - penalty(last.bias.data - h * e)) / (2 * h)
+               for e in np.eye(2)]
+    np.testing.assert_allclose(last.bias.grad, numeric, rtol=1e-6, atol=1e-9)
+    assert np.any(actor.layers[0].weight.grad != 0)        # it reaches the hidden layer too

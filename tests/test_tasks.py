@@ -396,3 +396,15 @@ def test_jitter_is_the_spec_variation_and_reproducible():
     assert abs(a["box"][2] - config["box"][2]) <= 0.05 and a["goal"] == config["goal"]
     assert "start" not in jitter(TRAIN_CONFIGS["transfer"][0], np.random.default_rng(0))
     assert sample_config("reach", np.random.default_rng(0)) == sample_config("reach", np.random.default_rng(0))
+
+
+def test_the_normalisation_is_the_documented_one():
+    """snnrl.env.dist's docstring (and tasks.py's table) state these values."""
+    from snnrl import env
+    for d, value in [(0.001, 0.049), (0.005, 0.17), (0.01, 0.25), (0.05, 0.49), (0.10, 0.61), (0.50, 0.88)]:
+        assert env.dist(d) == pytest.approx(value, abs=0.005), d
+    assert env.dist(0.0) == 0.0 and env.dist(1.0) == pytest.approx(1.0) and env.dist(3.0) == 1.0
+    assert env.dist(0.02) == pytest.approx(math.log1p(0.02 / 0.003) / math.log1p(1.0 / 0.003))
+    assert (env.pos_x(0.45), env.pos_x(-0.9), env.pos_y(0.35), env.pos_y(0.70)) == (1.0, -1.0, 0.0, 1.0)
+    assert (env.vel(0.25), env.vel(-2.0), env.sign(-0.1), env.sign(0.0)) == (0.5, -1.0, -1.0, 0.0)
+    assert env.angle(1.0, 0.0) == 0.5 and env.angle(0.0, -1.0) == 1.0

@@ -160,3 +160,24 @@ def test_strip_of_a_scripted_episode(tmp_path, monkeypatch):
     assert all(scene.dtype == np.uint8 and close_up.ndim == 3 for _, scene, close_up in frames)
     world_strip.save_strip(tmp_path / "strip.png")
     assert (tmp_path / "strip.png").stat().st_size > 10_000
+
+
+def test_the_render_draws_the_box_where_the_box_is():
+    """Pixel level: the box's colour at the box centre, the table's colour away from it."""
+    from matplotlib.colors import to_rgb
+
+    from snnrl.scene import BOX_COLOUR, draw_world, render_figure
+    w = W.World(start=(-0.3, 0.6), box=(0.2, 0.15, 0.0))
+    where = {}
+
+    def draw(ax):
+        draw_world(ax, w)
+        ax.apply_aspect()
+        where["box"] = ax.transData.transform(w.box_pose[:2])
+        where["empty"] = ax.transData.transform((-0.2, 0.1))   # table, nothing drawn there
+    image = render_figure(draw, size=(480, 400))
+    height = image.shape[0]
+    for name, colour in (("box", BOX_COLOUR), ("empty", "#e8dcc4")):
+        x, y = where[name]
+        pixel = image[int(round(height - y)), int(round(x))] / 255.0
+        np.testing.assert_allclose(pixel, to_rgb(colour), atol=0.02, err_msg=name)

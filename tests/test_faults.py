@@ -1,0 +1,240 @@
+"""Fault injection on reproduce.py (snnrl.files, snnrl.jobs, snnrl.executors): a damaged
+file costs only itself, a killed or interrupted run leaves no process behind and
+resumes to the same numbers, two runs never share an output folder, and a failed
+write leaves the previous file whole."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from snnrl.files import FolderLock, UnreadableFile, read_npz, save_npz, write_atomic
+from test_reproduce import ROOT, TINY, reproduce, without_wall_clock
+
+linux_only = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+
+
+@pytest.fixture(scope="module")
+def clean_run(tmp_path_factory):
+    """An undamaged, uninterrupted tiny run: the numbers every other run must give."""
+    out = tmp_path_factory.mktemp("clean")
+    done = reproduce(*TINY, "--out", str(out))
+    assert done.returncode == 0, done.stderr[-3000:]
+    return out, without_wall_clock(json.loads((out / "metrics.json").read_text()))
+
+
+def copy_run(src, dst):
+    subprocess.run(["cp", "-r", f"{src}/.", str(dst)], check=True)
+
+
+def metrics_of(out):
+    return without_wall_clock(json.loads((Path(out) / "metrics.json").read_text()))
+
+
+# ---- the one reader --------------------------------------------------------------------
+
+@pytest.mark.parametrize("damage, reason", [
+    (lambda p: p.write_bytes(b""), "empty"),
+    (lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]), "truncated"),
+    (lambda p: p.write_bytes(b"\x80\x04garbage" * 20), "not an .npz"),
+    (lambda p: p.unlink(), "No such file"),
+])
+def test_the_reader_names_the_path_and_what_is_wrong(tmp_path, damage, reason):
+    path = tmp_path / "f.npz"
+    save_npz(path, {"x": np.arange(3.0)}, {"format": "snnrl.test"})
+    assert read_npz(path, "snnrl.test", require=("x",))[0] == {"format": "snnrl.test"}
+    damage(path)
+    with pytest.raises(UnreadableFile, match=reason) as err:
+        read_npz(path, "snnrl.test")
+    assert err.value.path == str(path)
+
+
+def test_the_reader_refuses_other_headers_missing_arrays_and_objects(tmp_path):
+    path = tmp_path / "f.npz"
+    save_npz(path, {"x": np.arange(3.0)}, {"format": "snnrl.other"})
+    with pytest.raises(UnreadableFile, match="not an snnrl.test header"):
+        read_npz(path, "snnrl.test")
+    with pytest.raises(UnreadableFile, match=r"missing arrays \['y'\]"):
+        read_npz(path, "snnrl.other", require=("y",))
+    np.savez(path, x=np.arange(2.0))
+    with pytest.raises(UnreadableFile, match="no header"):
+        read_npz(path, "snnrl.test")
+    np.savez(path, header=np.array("{}"), x=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(UnreadableFile, match="Python objects"):
+        read_npz(path, "snnrl.test")
+
+
+def test_a_failed_write_keeps_the_previous_file_and_leaves_no_temporary(tmp_path, monkeypatch):
+    path = tmp_path / "metrics.json"
+    write_atomic(path, "before\n")
+
+    def full_disk(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr("snnrl.files.os.fsync", full_disk)
+    with pytest.raises(OSError, match=f"could not write {path}: No space left on device"):
+        write_atomic(path, "after\n")
+    assert path.read_text() == "before\n" and os.listdir(tmp_path) == ["metrics.json"]
+
+
+def test_a_run_whose_write_fails_stops_with_the_path_and_the_reason(clean_run, tmp_path, monkeypatch):
+    copy_run(clean_run[0], tmp_path)
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    monkeypatch.syspath_prepend(str(ROOT))
+    import reproduce as R
+
+    def full_disk(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr("snnrl.files.os.fsync", full_disk)
+    with pytest.raises(SystemExit) as stop:
+        R.main([*TINY, "--out", str(tmp_path)])
+    assert "could not write" in str(stop.value) and "No space left on device" in str(stop.value)
+    assert str(tmp_path) in str(stop.value)
+    after = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    assert after == before                     # every file as it was, no temporary file
+
+
+# ---- damaged files in a run ------------------------------------------------------------
+
+@pytest.mark.parametrize("name, damage", [
+    ("checkpoints/reach-hybrid-seed0.npz", lambda p: p.write_bytes(p.read_bytes()[:1000])),
+    ("checkpoints/transfer-ddpg-seed0.npz", lambda p: p.write_bytes(b"")),
+    ("evals/reach-ddpg-seed0.npz", lambda p: p.write_bytes(os.urandom(3000))),
+])
+def test_a_damaged_file_is_kept_aside_and_only_its_job_is_redone(clean_run, tmp_path, name, damage):
+    out, metrics = clean_run
+    copy_run(out, tmp_path)
+    target = tmp_path / name
+    damage(target)
+    damaged = target.read_bytes()
+    done = reproduce(*TINY, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-3000:]
+    aside = target.with_name(target.name + ".damaged")
+    assert aside.read_bytes() == damaged                       # kept, not deleted or overwritten
+    assert f"kept as {aside.name}" in done.stdout
+    task, label = target.stem.split("-")[:2]
+    trained = [line for line in done.stdout.splitlines() if "] episode " in line]
+    assert trained == ([line for line in trained if line.startswith(f"[{task} {label} seed 0]")]
+                       if "checkpoints" in name else [])   # only the damaged training is redone
+    assert bool(trained) == ("checkpoints" in name)
+    assert metrics_of(tmp_path) == {**metrics, "redone": metrics_of(tmp_path)["redone"]}
+    redone = json.loads((tmp_path / "metrics.json").read_text())["redone"]
+    assert [r["path"] for r in redone] == [str(target)]
+    assert aside.name in (tmp_path / "REPORT.md").read_text()
+
+
+# ---- killed and interrupted runs -------------------------------------------------------
+
+def children(pid):
+    """Pids of the live processes whose parent is pid."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+def alive(pid):
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return False
+    return fields[0] != "Z"
+
+
+def start_run(out, *extra):
+    return subprocess.Popen([sys.executable, str(ROOT / "reproduce.py"), "--quick", "--episodes", "1",
+                             "--trials", "1", "--jobs", "2", "--out", str(out), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+
+
+def read_until(proc, text, timeout=240):
+    deadline, lines = time.time() + timeout, []
+    while time.time() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    proc.kill()
+    raise AssertionError(f"never saw {text!r}:\n{''.join(lines)[-3000:]}")
+
+
+def gone_within(pids, seconds=10):
+    deadline = time.time() + seconds
+    while time.time() < deadline and any(alive(p) for p in pids):
+        time.sleep(0.2)
+    return [p for p in pids if alive(p)]
+
+
+@linux_only
+@pytest.mark.parametrize("moment", ["[run] trainings 1/6 done", "[run] evaluations 1/6 done"])
+def test_a_run_killed_with_sigkill_leaves_no_process_and_resumes_to_the_same_metrics(
+        clean_run, tmp_path, moment):
+    proc = start_run(tmp_path)
+    read_until(proc, moment)
+    workers = children(proc.pid)
+    assert workers                                  # the pool was running
+    proc.kill()
+    proc.wait(10)
+    assert gone_within(workers) == []               # none left holding memory
+    done = reproduce(*TINY, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "reusing" in done.stdout and metrics_of(tmp_path) == clean_run[1]
+
+
+@linux_only
+def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_it_finished(clean_run, tmp_path):
+    proc = start_run(tmp_path)
+    read_until(proc, "[run] trainings 1/6 done")
+    workers = children(proc.pid)
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 130
+    assert "[run] interrupted" in rest and "Traceback" not in rest
+    assert gone_within(workers) == []
+    assert list((tmp_path / "checkpoints").glob("*.npz"))        # what it had finished is kept
+    done = reproduce(*TINY, "--out", str(tmp_path))
+    assert done.returncode == 0 and metrics_of(tmp_path) == clean_run[1]
+
+
+# ---- one run per output folder ---------------------------------------------------------
+
+def test_a_second_run_into_the_same_folder_refuses_naming_the_first(tmp_path):
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / ".lock").write_text(f"{holder.pid}\n")
+        done = reproduce(*TINY, "--out", str(tmp_path))
+        assert done.returncode != 0
+        assert f"another run (pid {holder.pid}) is writing to {tmp_path}" in done.stderr
+        assert not (tmp_path / "checkpoints").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_a_stale_lock_is_taken_over(clean_run, tmp_path):
+    copy_run(clean_run[0], tmp_path)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / ".lock").write_text(f"{dead.pid}\n")
+    done = reproduce(*TINY, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert not (tmp_path / ".lock").exists() and metrics_of(tmp_path) == clean_run[1]
+
+
+def test_the_lock_is_held_for_the_run_and_released_after(tmp_path):
+    with FolderLock(tmp_path):
+        assert (tmp_path / ".lock").read_text().strip() == str(os.getpid())
+    assert not (tmp_path / ".lock").exists()
