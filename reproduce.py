@@ -240,7 +240,7 @@ def main(argv=None):
 
 def write_outputs(args, argv, protocol, out, seeds, runs, redone, speed, started):
     """Figures, metrics.json, REPORT.md and (a full default run) README's Results."""
-    from snnrl import report
+    from snnrl import blas, report
     from snnrl.configs import TASKS
     from snnrl.experiments import ABLATIONS, AGENTS
     from snnrl.tasks import env_settings
@@ -253,7 +253,8 @@ def write_outputs(args, argv, protocol, out, seeds, runs, redone, speed, started
         grouped.setdefault((task, agent), []).append(run)
     command = ("python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     config = {"command": command, "quick": args.quick, "seeds": seeds, "only": list(args.only),
-              "jobs": args.jobs, "ablations": args.ablations, "protocol": protocol.to_dict(),
+              "jobs": args.jobs, "ablations": args.ablations, "blas": blas.info(),
+              "protocol": protocol.to_dict(),
               "env": {task: env_settings(task) for task in TASKS}}
     metrics = report.build_metrics(grouped, protocol, config, time.time() - started, speed)
     if ablations:

@@ -201,6 +201,16 @@ def low_start_text(values):
     return ", ".join(f"{v:.2f}" for v in values)
 
 
+def reproducibility_text(blas):
+    """What the numbers are reproducible against (snnrl.blas)."""
+    ran = (f"This run's BLAS: {blas['library']}, kernel {blas['kernel'] or 'unknown'}, "
+           f"{blas['threads'] or 'unknown'} thread(s) per process. ") if blas else ""
+    return (ran + "Bit for bit: the same seeds and settings on the same machine and BLAS give the same "
+            "numbers, whatever --jobs (every process trains on one BLAS thread). Not bit for bit: on "
+            "another CPU or BLAS kernel the float32 products round differently and the trainings "
+            "diverge; the confidence intervals are for that spread.")
+
+
 def write_report(path, metrics, figures, command):
     cfg = metrics["config"]
     text = "\n".join([
@@ -228,6 +238,7 @@ def write_report(path, metrics, figures, command):
         "(reach 2 environments, transfer and end-to-end 4).", "",
         training_section(metrics),
         "## Configuration", "",
+        reproducibility_text(cfg.get("blas")), "",
         "```json", json.dumps(cfg, indent=1), "```", "",
         "## Figures", "",
         *[f"- `{os.path.basename(f)}`" for f in figures], ""])

@@ -208,3 +208,21 @@ def test_the_readme_results_section_is_written_only_when_its_tables_change(tmp_p
     plain = tmp_path / "PLAIN.md"
     plain.write_text("no markers here\n")
     assert R.update_readme(plain, "tables") == "no markers" and plain.read_text() == "no markers here\n"
+
+
+def test_the_same_metrics_whatever_jobs_and_the_callers_blas_threads(first_run, tmp_path):
+    """--jobs 1 (first_run) against --jobs 2 with OPENBLAS_NUM_THREADS=2 exported."""
+    import os
+    assert TINY[-2:] == ["--jobs", "1"]
+    args = [*TINY[:-1], "2"]
+    done = subprocess.run([sys.executable, str(ROOT / "reproduce.py"), *args, "--out", str(tmp_path)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300,
+                          env={**os.environ, "OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    first = json.loads((first_run[0] / "metrics.json").read_text())
+    second = json.loads((tmp_path / "metrics.json").read_text())
+    assert (first["config"]["jobs"], second["config"]["jobs"]) == (1, 2)
+    assert second["config"]["blas"]["threads"] in (1, None)
+    for m in (first, second):
+        m["config"].pop("jobs")
+    assert without_wall_clock(first) == without_wall_clock(second)
