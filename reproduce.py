@@ -48,6 +48,9 @@ def parse_args(argv):
     parser.add_argument("--only", type=task_list, default=TASK_CHOICES,
                         help=f"comma-separated subset of {','.join(TASK_CHOICES)}")
     parser.add_argument("--retrain", action="store_true", help="ignore finished checkpoints")
+    parser.add_argument("--dask", metavar="ADDRESS", help="run the jobs on a Dask cluster: a scheduler's "
+                        "address (tcp://host:8786), or 'local' for a LocalCluster of --jobs workers "
+                        "(optional extra: pip install -e \".[cluster]\")")
     parser.add_argument("--ablations", action="store_true", help="also train the reach variants of "
                         "snnrl.experiments.ABLATIONS (rate decoding, Bernoulli input, plain DDPG, white noise)")
     parser.add_argument("--episodes", type=positive_int, help="episodes per training environment "
@@ -202,7 +205,7 @@ def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"   # before numpy loads BLAS, here and in the workers (snnrl.blas)
-    from snnrl.executors import make_executor
+    from snnrl.executors import ClusterUnavailable, make_executor
     from snnrl.files import FolderLock, FolderLocked, remove_stale_temporaries
     from snnrl.jobs import JobFailed, run_jobs
 
@@ -215,10 +218,11 @@ def main(argv=None):
         with FolderLock(out):
             remove_stale_temporaries(out)
             jobs = job_list(args, protocol, out, seeds)
+            executor = make_executor(args.jobs, args.dask)
             speed = machine_speed()
-            print(f"[run] {sum(j.name[0] == 'train' for j in jobs)} trainings on {args.jobs} processes, "
-                  f"output in {out}/ (this machine: {speed:,.0f} reach control steps/s on one core)", flush=True)
-            executor = make_executor(args.jobs)
+            where = f"the Dask cluster at {args.dask}" if args.dask else f"{args.jobs} processes"
+            print(f"[run] {sum(j.name[0] == 'train' for j in jobs)} trainings on {where}, output in {out}/ "
+                  f"(this machine: {speed:,.0f} reach control steps/s on one core)", flush=True)
             try:
                 results, redone = run_jobs(jobs, executor, args.retrain, started=started)
             except BaseException:
@@ -226,8 +230,9 @@ def main(argv=None):
                 raise
             executor.close()
             write_outputs(args, argv, protocol, out, seeds, collect(results), redone, speed, started)
-    except FolderLocked as err:
-        sys.exit(f"[run] {err}")
+    except (FolderLocked, ClusterUnavailable) as err:
+        print(f"[run] {err}", file=sys.stderr)
+        sys.exit(2)
     except KeyboardInterrupt:
         print(f"\n[run] interrupted: the finished trainings and evaluations stay in {out}/; "
               "the same command resumes from them", flush=True)

@@ -1,6 +1,7 @@
-"""Where a run's jobs execute (SPEC §14): one interface, `submit` / `wait_first` /
-`cancel` / `close` and a `log` the jobs print through, behind which stand this process
-(one job at a time), a pool of local worker processes, or a Dask cluster (snnrl.cluster).
+"""Where a run's jobs execute (SPEC §14): one interface, `submit(fn, args, label)` /
+`wait_first` / `cancel` / `close`, behind which stand this process (one job at a time),
+a pool of local worker processes, or a Dask cluster (snnrl.cluster). A job's function
+takes a keyword `log`, the way its progress lines reach the run's terminal.
 
 Local workers live no longer than their run: each asks the kernel to kill it when its
 parent dies (Linux's PR_SET_PDEATHSIG), and, everywhere, a watchdog thread ends it once
@@ -52,13 +53,11 @@ def _worker_start(parent):
 class InlineExecutor:
     """Runs each job at once, in this process (`--jobs 1`)."""
 
-    log = staticmethod(say)
-
-    def submit(self, fn, *args):
+    def submit(self, fn, args, label=""):
         future = cf.Future()
         with blas.single_thread():
             try:
-                future.set_result(fn(*args))
+                future.set_result(fn(*args, log=say))
             except Exception as err:
                 future.set_exception(err)
         return future
@@ -76,14 +75,12 @@ class InlineExecutor:
 class LocalExecutor:
     """A pool of `jobs` forked worker processes on this machine."""
 
-    log = staticmethod(say)
-
     def __init__(self, jobs):
         self.pool = cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"),
                                            initializer=_worker_start, initargs=(os.getpid(),))
 
-    def submit(self, fn, *args):
-        return self.pool.submit(fn, *args)
+    def submit(self, fn, args, label=""):
+        return self.pool.submit(fn, *args, log=say)
 
     def wait_first(self, futures):
         return cf.wait(futures, return_when=cf.FIRST_COMPLETED).done
@@ -101,5 +98,17 @@ class LocalExecutor:
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
-def make_executor(jobs):
+class ClusterUnavailable(RuntimeError):
+    """No Dask scheduler at the address, or no dask installed: the run cannot start."""
+
+
+def make_executor(jobs, dask=None):
+    """`--dask ADDRESS` (snnrl.cluster), else a local pool of `jobs`, else this process."""
+    if dask:
+        try:
+            from snnrl.cluster import DaskExecutor
+        except ImportError:
+            raise ClusterUnavailable('--dask needs the optional extra "cluster": '
+                                     'pip install -e ".[cluster]"') from None
+        return DaskExecutor(dask, jobs)
     return InlineExecutor() if jobs == 1 else LocalExecutor(jobs)

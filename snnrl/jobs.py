@@ -97,7 +97,7 @@ def chained_key(trials, reach, transfer):
 
 @dataclass
 class Job:
-    """One unit of a run: `work(*args(results of deps), log)` computes its result, which
+    """One unit of a run: `work(*args(results of deps), log=...)` computes its result, which
     `save` writes to `path`; `load(path, results of deps)` reuses a finished one (OtherSettings:
     made under other settings; UnreadableFile: damaged)."""
     name: tuple
@@ -228,7 +228,7 @@ def run_jobs(jobs, executor, retrain=False, log=say, started=None):
                 if result is not None:
                     done(job, result)
                 else:
-                    running[executor.submit(job.work, *job.args(results), executor.log)] = job
+                    running[executor.submit(job.work, job.args(results), job_label(job.name))] = job
             if any(all(d in results for d in job.deps) for job in waiting):
                 continue                              # reused files made more jobs ready
             if not running:
