@@ -68,6 +68,7 @@ def make_protocol(args):
     if args.quick:
         protocol = Protocol(episodes_per_env=2, actor_hidden=(64, 64), select_every=2, select_trials=1,
                             eval_trials={task: 2 for task in EVAL_TRIALS}, chained_trials=2,
+                            generalisation_configs=20, generalisation_trials=1,
                             ddpg=DDPGConfig(critic_hidden=(64, 64), batch_size=32, warmup_steps=100,
                                             noise_decay_steps=1000))
     else:
@@ -76,7 +77,7 @@ def make_protocol(args):
         protocol = replace(protocol, episodes_per_env=args.episodes)
     if args.trials:
         protocol = replace(protocol, eval_trials={task: args.trials for task in EVAL_TRIALS},
-                           chained_trials=args.trials)
+                           chained_trials=args.trials, generalisation_trials=args.trials)
     return protocol
 
 
@@ -98,56 +99,45 @@ def machine_speed(steps=2000):
 
 # ---- outputs -------------------------------------------------------------------------
 
-def write_figures(runs, out, seeds):
+def write_figures(grouped, out):
+    """The paper's figures from the run's records, grouped {(table key, agent): [run per seed]}."""
     from snnrl import plots
-    from snnrl.experiments import summarise
     from snnrl.configs import EVAL_CONFIGS
+    from snnrl.experiments import AGENTS, summarise
+    from snnrl.metrics import merge_seeds
     figures = []
 
-    def seed_results(task, agent):
-        return [runs[(task, agent, s)]["records"] for s in seeds if (task, agent, s) in runs]
+    def records(task, agent):
+        return [run["records"] for run in grouped.get((task, agent), [])]
 
-    def summaries(task):
-        from snnrl.report import merge_seeds
-        return {a: summarise(merge_seeds(seed_results(task, a))) for a in ("hybrid", "ddpg")
-                if seed_results(task, a)}
+    def bars(task, success_name, time_name, number):
+        agents = [a for a in AGENTS if records(task, a)]
+        if not agents:
+            return
+        summaries = {a: summarise(merge_seeds(records(task, a))) for a in agents}
+        per_seed = {a: [summarise(r) for r in records(task, a)] for a in agents}
+        what = {"reach": "box reach", "transfer": "box transfer"}[task]
+        figures.append(plots.fig_success_bars(summaries, out / success_name, f"Fig. {number}: {what}, "
+                                              "success per environment", seed_summaries=per_seed))
+        figures.append(plots.fig_time_bars(summaries, out / time_name, f"Fig. {number + 1}: {what}, "
+                                           "execution time per environment", seed_summaries=per_seed))
 
-    def per_seed(task):
-        return {a: [summarise(r) for r in seed_results(task, a)] for a in ("hybrid", "ddpg")
-                if seed_results(task, a)}
-
-    first = seeds[0]
-    if ("reach", "hybrid", first) in runs:
-        reach = runs[("reach", "hybrid", first)]["records"]
-        figures.append(plots.fig_elliptical(reach[0], EVAL_CONFIGS["reach"][0], out / "fig3_elliptical.png",
+    reach, transfer, end_to_end = (records(task, "hybrid")[:1] for task in ("reach", "transfer", "end_to_end"))
+    if reach:
+        figures.append(plots.fig_elliptical(reach[0][0], EVAL_CONFIGS["reach"][0], out / "fig3_elliptical.png",
                                             "Fig. 3: the elliptical (x-first) approach, hybrid DDPG"))
-        figures.append(plots.fig_heatmaps(reach, EVAL_CONFIGS["reach"], out / "fig7_reach_heatmaps.png",
+        figures.append(plots.fig_heatmaps(reach[0], EVAL_CONFIGS["reach"], out / "fig7_reach_heatmaps.png",
                                           "Fig. 7: box reach, hybrid DDPG, visited positions", "reach"))
-    if seed_results("reach", "hybrid") or seed_results("reach", "ddpg"):
-        figures.append(plots.fig_success_bars(summaries("reach"), out / "fig5_reach_success.png",
-                                              "Fig. 5: box reach, success per environment",
-                                              seed_summaries=per_seed("reach")))
-        figures.append(plots.fig_time_bars(summaries("reach"), out / "fig6_reach_time.png",
-                                           "Fig. 6: box reach, execution time per environment",
-                                           seed_summaries=per_seed("reach")))
-    if seed_results("transfer", "hybrid") or seed_results("transfer", "ddpg"):
-        figures.append(plots.fig_success_bars(summaries("transfer"), out / "fig8_transfer_success.png",
-                                              "Fig. 8: box transfer, success per environment",
-                                              seed_summaries=per_seed("transfer")))
-        figures.append(plots.fig_time_bars(summaries("transfer"), out / "fig9_transfer_time.png",
-                                           "Fig. 9: box transfer, execution time per environment",
-                                           seed_summaries=per_seed("transfer")))
-    if ("transfer", "hybrid", first) in runs:
-        figures.append(plots.fig_heatmaps(runs[("transfer", "hybrid", first)]["records"],
-                                          EVAL_CONFIGS["transfer"], out / "fig10_transfer_heatmaps.png",
+    bars("reach", "fig5_reach_success.png", "fig6_reach_time.png", 5)
+    bars("transfer", "fig8_transfer_success.png", "fig9_transfer_time.png", 8)
+    if transfer:
+        figures.append(plots.fig_heatmaps(transfer[0], EVAL_CONFIGS["transfer"], out / "fig10_transfer_heatmaps.png",
                                           "Fig. 10: box transfer, hybrid DDPG, visited positions", "transfer"))
-    if ("end_to_end", "hybrid", first) in runs:
-        figures.append(plots.fig_end_to_end(runs[("end_to_end", "hybrid", first)]["records"],
-                                            EVAL_CONFIGS["end_to_end"], out / "fig11_end_to_end.png",
+    if end_to_end:
+        figures.append(plots.fig_end_to_end(end_to_end[0], EVAL_CONFIGS["end_to_end"], out / "fig11_end_to_end.png",
                                             "Fig. 11: end-to-end learning, hybrid DDPG"))
-    curves = {(t, a): [r["train"] for k, r in sorted(runs.items()) if k[:2] == (t, a) and "train" in r]
-              for t in ("reach", "transfer", "end_to_end") for a in ("hybrid", "ddpg")}
-    curves = {k: v for k, v in curves.items() if v}
+    curves = {(t, a): [run["train"] for run in grouped[(t, a)]] for t in ("reach", "transfer", "end_to_end")
+              for a in AGENTS if (t, a) in grouped}
     figures.append(plots.fig_training_curves(curves, out / "training_curves.png",
                                              "Training: success over the last 20 episodes"))
     return figures
@@ -170,34 +160,41 @@ def update_readme(readme, tables):
 
 
 def job_list(args, protocol, out, seeds):
-    """The run's jobs: trainings (longest first), their evaluations, the chained ones."""
+    """The run's jobs: trainings (longest first), then what needs them: evaluations, the
+    generalisation evaluations, the chained evaluations."""
     from snnrl import jobs
-    from snnrl.experiments import ABLATIONS, AGENTS, ablation_protocol
+    from snnrl.experiments import ABLATIONS, AGENTS, PLAIN_TASKS, PLAIN_VARIANTS, ablation_protocol
     train_tasks = [t for t in ("end_to_end", "transfer", "reach")
                    if t in args.only or (t in ("reach", "transfer") and "chained" in args.only)]
+    plain = ablation_protocol(protocol, {"plain": True})
     variants = [(task, agent, None, protocol) for task in train_tasks for agent in AGENTS]
+    variants += [(task, agent, label, plain) for task in train_tasks if task in PLAIN_TASKS and task in args.only
+                 for label, agent in PLAIN_VARIANTS.items()]
     if args.ablations:
         variants += [("reach", agent, label, ablation_protocol(protocol, changes))
                      for label, (agent, changes) in ABLATIONS.items()]
     trainings = [jobs.training_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds]
     evaluations = [jobs.evaluation_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds
                    if t in args.only or label]
+    generalisation = [jobs.generalisation_job(out, t, a, s, protocol) for t in ("reach", "transfer")
+                      if t in args.only for a in AGENTS for s in seeds]
     chained = [jobs.chained_job(out, a, s, protocol) for a in AGENTS for s in seeds] \
         if "chained" in args.only else []
-    return trainings + evaluations + chained
+    return trainings + evaluations + generalisation + chained
 
 
 def collect(results):
-    """{(task, label, seed): {"train", "records", "extra"}} from the jobs' results."""
+    """The jobs' results as {(kind, task, label, seed): run}: kind "eval" with "train",
+    "records" and "extra"; "generalisation" and "chained" with "records" and "extra"."""
     runs = {}
     for name, result in results.items():
+        if name[0] == "train":
+            continue
+        records, extra = result
+        runs[name] = {"records": records, "extra": extra}
         if name[0] == "eval":
             train = results[("train",) + name[1:]]
-            records, extra = result
-            runs[name[1:]] = {"train": {k: v for k, v in train.items() if k not in ("best_actor", "final_actor")},
-                              "records": records, "extra": extra}
-        elif name[0] == "chained":
-            runs[name] = {"records": result[0], "extra": result[1]}
+            runs[name]["train"] = {k: v for k, v in train.items() if k not in ("best_actor", "final_actor")}
     return runs
 
 
@@ -245,28 +242,33 @@ def main(argv=None):
 
 def write_outputs(args, argv, protocol, out, seeds, runs, redone, speed, started):
     """Figures, metrics.json, REPORT.md and (a full default run) README's Results."""
-    from snnrl import blas, report
+    from snnrl import blas, metrics as M, report
     from snnrl.configs import TASKS
-    from snnrl.experiments import ABLATIONS, AGENTS
+    from snnrl.experiments import ABLATIONS, AGENTS, PLAIN_VARIANTS
     from snnrl.tasks import env_settings
 
-    ablations = {k: v for k, v in runs.items() if k[1] in ABLATIONS}
-    runs = {k: v for k, v in runs.items() if k[0] in args.only and k[1] in AGENTS}
-    figures = write_figures(runs, out, seeds)
-    grouped = {}
-    for (task, agent, seed), run in sorted(runs.items()):
-        grouped.setdefault((task, agent), []).append(run)
+    grouped, ablations, generalisation = {}, {}, {}
+    for name, run in sorted(runs.items(), key=lambda item: item[0][-1]):
+        kind, task, label, seed = ("chained", None, *name[1:]) if name[0] == "chained" else name
+        if kind == "generalisation":
+            generalisation.setdefault((task, label), []).append(run)
+        elif label in ABLATIONS:
+            ablations[(task, label, seed)] = run
+        elif label in PLAIN_VARIANTS:
+            grouped.setdefault((f"{task}_plain", PLAIN_VARIANTS[label]), []).append(run)
+        elif kind == "chained" or (task in args.only and label in AGENTS):
+            grouped.setdefault((task or "chained", label), []).append(run)
+    figures = write_figures(grouped, out)
     command = ("python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     config = {"command": command, "quick": args.quick, "seeds": seeds, "only": list(args.only),
-              "jobs": args.jobs, "ablations": args.ablations, "blas": blas.info(),
-              "protocol": protocol.to_dict(),
-              "env": {task: env_settings(task) for task in TASKS}}
-    metrics = report.build_metrics(grouped, protocol, config, time.time() - started, speed)
+              "jobs": args.jobs, "dask": args.dask, "ablations": args.ablations, "blas": blas.info(),
+              "protocol": protocol.to_dict(), "env": {task: env_settings(task) for task in TASKS}}
+    metrics = M.build_metrics(grouped, protocol, config, time.time() - started, speed, generalisation)
     if ablations:
-        metrics["ablations"] = report.ablation_metrics(ablations, ABLATIONS)
+        metrics["ablations"] = M.ablation_metrics(ablations, ABLATIONS)
     if redone:
         metrics["redone"] = redone
-    report.write_metrics(out / "metrics.json", metrics)
+    M.write_metrics(out / "metrics.json", metrics)
     report.write_report(out / "REPORT.md", metrics, figures, command)
     default_run = not (args.quick or args.episodes or args.trials or args.seeds not in (None, 3)) \
         and args.only == TASK_CHOICES and out.resolve() == Path("results").resolve()

@@ -110,6 +110,33 @@ def _sample_eval(task, n=10):
 
 EVAL_CONFIGS = {task: _sample_eval(task) for task in TASKS}
 
+# Generalisation (SPEC §13): the 10 evaluation environments are a small sample of the
+# task, so the best-check actors also meet 100 configurations drawn over the whole
+# workspace from a seed of their own (not the evaluation, tuning or validation seeds).
+GENERALISATION_SEED = 20231303
+GENERALISATION_SIZE = 100
+
+
+def is_low_start(config):
+    """A start low for how far it is to the side of the box (D_y < D_x / 2), the approach
+    the two training starts do not show (docs/tuning.md#checkpoint-selection)."""
+    (sx, sy), (bx, by) = config["start"], config["box"][:2]
+    return abs(by - sy) < abs(bx - sx) / 2
+
+
+def _sample_generalisation(task, n=GENERALISATION_SIZE):
+    rng = np.random.default_rng([GENERALISATION_SEED, TASKS.index(task)])
+    taken = TRAIN_CONFIGS[task] + EVAL_CONFIGS[task]
+    configs = []
+    while len(configs) < n:
+        config = sample_config(task, rng)
+        if config not in taken and config not in configs:
+            configs.append(config)
+    return configs
+
+
+GENERALISATION_CONFIGS = {task: _sample_generalisation(task) for task in ("reach", "transfer")}
+
 
 def jitter(config, rng):
     """Per-trial variation (SPEC §2.9): the gripper start by U(±10 mm) per axis, the box

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from snnrl.autograd import no_grad
-from snnrl.configs import EVAL_CONFIGS, LOW_STARTS, TASKS, TRAIN_CONFIGS, jitter
+from snnrl.configs import EVAL_CONFIGS, GENERALISATION_SIZE, LOW_STARTS, TASKS, TRAIN_CONFIGS, jitter
 from snnrl.blas import single_thread
 from snnrl.ddpg import DDPG, PLAIN, DDPGConfig
 from snnrl.lif import DECODINGS, ENCODINGS, SpikingActor
@@ -25,15 +25,17 @@ from snnrl.tasks import make_env
 
 AGENTS = ("hybrid", "ddpg")
 EVAL_TRIALS = {"reach": 50, "transfer": 17, "end_to_end": 50}   # §4.1, §4.2; SPEC §7
+# The paper's algorithm, plain DDPG (Lillicrap et al.; Tang et al. for the spiking actor),
+# trained beside the stabilised default on these tasks in every run: label -> agent.
+PLAIN_VARIANTS = {"hybrid-plain": "hybrid", "ddpg-plain": "ddpg"}
+PLAIN_TASKS = ("reach", "transfer")
 WHITE_NOISE = {"noise_theta": 0.0, "noise_start": 0.5}         # the former default noise
 # Variants of reach trained beside the main agents (reproduce.py --ablations):
 # label -> (agent, changes for ablation_protocol)
 ABLATIONS = {
     "hybrid-rate": ("hybrid", {"decoding": "rate"}),            # Tang et al.'s rate decoding
     "hybrid-bernoulli": ("hybrid", {"encoding": "bernoulli"}),  # Tang et al.'s input spikes
-    "hybrid-plain": ("hybrid", {"plain": True}),                # no TD3 stabilisers
     "hybrid-white": ("hybrid", {"ddpg": WHITE_NOISE}),          # uncorrelated noise, std 0.5
-    "ddpg-plain": ("ddpg", {"plain": True}),                    # Lillicrap et al.'s DDPG
 }
 
 
@@ -52,6 +54,10 @@ class Protocol:
     """trials per evaluation environment, per task (§4.1, §4.2, SPEC §7)"""
     chained_trials: int = 50
     """trials per environment of the chained evaluation (beyond the paper; as end_to_end's)"""
+    generalisation_configs: int = 100
+    """how many of configs.GENERALISATION_CONFIGS the best-check actors meet (SPEC §13)"""
+    generalisation_trials: int = 3
+    """trials per generalisation configuration (SPEC §13)"""
     actor_hidden: tuple = (256, 256)
     """hidden widths of either actor (*) Tang et al.: 256-256-256 (SPEC §5: sizes for 2 cores)"""
     timesteps: int = 5
@@ -78,6 +84,9 @@ class Protocol:
             "episodes_per_env": (positive_int, "a positive integer"),
             "eval_trials": (_per_task, f"a dict {{task: trials}} for {TASKS}"),
             "chained_trials": (positive_int, "a positive integer"),
+            "generalisation_configs": (lambda v: positive_int(v) and v <= GENERALISATION_SIZE,
+                                       f"a positive integer up to {GENERALISATION_SIZE}"),
+            "generalisation_trials": (positive_int, "a positive integer"),
             "actor_hidden": (widths, "a non-empty sequence of positive integers"),
             "timesteps": (positive_int, "a positive integer"),
             "encoding": (lambda v: v in ENCODINGS, f"one of {ENCODINGS}"),
@@ -292,18 +301,20 @@ def rollout(envs, actor, options, tally=None):
 
 
 @single_thread()   # the same bits whatever the caller's BLAS pool (snnrl.blas)
-def evaluate(task, actor, trials=None, seed=0, configs=None, tally=None):
+def evaluate(task, actor, trials=None, seed=0, configs=None, tally=None, together=False):
     """Every evaluation environment of task x trials, each trial jittered (SPEC §2.9).
-    Returns a list (one per environment) of lists of trial records."""
+    Returns a list (one per environment) of lists of trial records. `together` runs all
+    configurations in one lockstep batch (many configurations of few trials each)."""
     check_choice("task", task, TASKS)
     configs = EVAL_CONFIGS[task] if configs is None else configs
     trials = trials or EVAL_TRIALS[task]
     rng = np.random.default_rng([seed, TASKS.index(task)])
-    results = []
-    for config in configs:
-        envs = [make_env(task) for _ in range(trials)]
-        results.append(rollout(envs, actor, [jitter(config, rng) for _ in range(trials)], tally))
-    return results
+    options = [[jitter(config, rng) for _ in range(trials)] for config in configs]
+    if together:
+        flat = rollout([make_env(task) for _ in range(len(configs) * trials)], actor,
+                       [o for config in options for o in config], tally)
+        return [flat[k * trials:(k + 1) * trials] for k in range(len(configs))]
+    return [rollout([make_env(task) for _ in range(trials)], actor, config, tally) for config in options]
 
 
 @single_thread()   # the same bits whatever the caller's BLAS pool (snnrl.blas)

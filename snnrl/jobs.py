@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
+from snnrl.configs import GENERALISATION_CONFIGS, GENERALISATION_SEED
 from snnrl.executors import say
 from snnrl.experiments import (SpikeTally, check_order, evaluate, evaluate_chained, load_actor,
                                summarise, train)
 from snnrl.files import UnreadableFile
-from snnrl.records import (OtherSettings, digest, load_records, load_training, save_records,
-                           save_training)
+from snnrl.records import (OtherSettings, as_json, digest, load_records, load_training,
+                           save_records, save_training)
 
 
 def progress_printer(prefix, log=say, every=10):
@@ -84,6 +85,22 @@ def chained_work(agent, seed, protocol, reach, transfer, log=say):
     return records, key
 
 
+def generalisation_work(task, agent, seed, protocol, label, result, log=say):
+    """The best-check actor on the generalisation configurations (SPEC §13), in one batch."""
+    actor = load_actor(task, agent, result["best_actor"], protocol, np.random.default_rng(seed))
+    key = generalisation_key(task, protocol, result)
+    configs = GENERALISATION_CONFIGS[task][:protocol.generalisation_configs]
+    records = evaluate(task, actor, key["trials"], seed, configs, together=True)
+    log(f"[{task} {label} seed {seed}] generalisation: success {summarise(records)['success_mean']:.3f} "
+        f"on {len(records)} configurations")
+    return records, key
+
+
+def generalisation_key(task, protocol, result):
+    return {"trials": protocol.generalisation_trials, "actor": digest(result["best_actor"]),
+            "configs": [GENERALISATION_SEED, protocol.generalisation_configs]}
+
+
 def evaluation_key(trials, result):
     """What an evaluation record must match to be reused: the trials and the actor."""
     return {"trials": trials, "actor": digest(result["best_actor"])}
@@ -112,7 +129,7 @@ class Job:
 
 def job_label(name):
     """("train", "reach", "hybrid", 0) -> "[training reach hybrid seed 0]"."""
-    kind = {"train": "training", "eval": "evaluation", "chained": "chained"}.get(name[0], name[0])
+    kind = {"train": "training", "eval": "evaluation"}.get(name[0], name[0])
     return f"[{' '.join([kind, *map(str, name[1:-1])])} seed {name[-1]}]"
 
 
@@ -143,6 +160,22 @@ def evaluation_job(out_dir, task, agent, seed, protocol, label=None):
                evaluation_work, lambda r: (task, agent, seed, protocol, label, r[train_name]),
                load, lambda path, result: save_records(path, *result), deps=(train_name,),
                kind="evaluations")
+
+
+def generalisation_job(out_dir, task, agent, seed, protocol, label=None):
+    label = label or agent
+    train_name = ("train", task, label, seed)
+
+    def load(path, results):
+        records, extra = load_records(path)
+        if extra != as_json(generalisation_key(task, protocol, results[train_name])):
+            raise OtherSettings(f"{path} evaluated another actor or other configurations")
+        return records, extra
+
+    return Job(("generalisation", task, label, seed), job_path(out_dir, "evals", "generalisation", task, label, seed),
+               generalisation_work, lambda r: (task, agent, seed, protocol, label, r[train_name]),
+               load, lambda path, result: save_records(path, *result), deps=(train_name,),
+               kind="generalisation evaluations")
 
 
 def chained_job(out_dir, agent, seed, protocol):

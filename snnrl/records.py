@@ -50,7 +50,7 @@ def training_settings(protocol_dict, task):
     """What shapes a training run of task: the protocol without the evaluation's trials
     and with only this task's update_every (so changing those does not void the others)."""
     d = as_json(protocol_dict)
-    for key in ("eval_trials", "chained_trials"):
+    for key in ("eval_trials", "chained_trials", "generalisation_configs", "generalisation_trials"):
         d.pop(key, None)
     d["update_every"] = d["update_every"][task]
     return d

@@ -1,18 +1,14 @@
-"""metrics.json and REPORT.md from a run's evaluation records (SPEC §8).
+"""REPORT.md and README's Results section from metrics.json (snnrl.metrics; SPEC §8, §13).
 
-The numbers come only from the records; the paper's numbers stand beside them for
-comparison, and the text states what the numbers are, nothing more.
+The numbers come only from the run's records; the paper's numbers stand beside them
+for comparison, and the generated sentences state what the intervals show, no more.
 """
 
 import json
 import os
 
-import numpy as np
-
-from snnrl.energy import deep_energy, energy_table, spiking_energy
-from snnrl.experiments import AGENTS, summarise
+from snnrl.experiments import AGENTS
 from snnrl.files import write_atomic
-from snnrl.tasks import make_env
 
 PAPER = {  # Tables 1 and 2 of the paper: (mean, std)
     "reach": {"hybrid": {"success": (0.974, 0.040), "time": (1.710, 0.380)},
@@ -20,74 +16,147 @@ PAPER = {  # Tables 1 and 2 of the paper: (mean, std)
     "transfer": {"hybrid": {"success": (0.780, 0.039), "time": (1.140, 0.630)},
                  "ddpg": {"success": (0.480, 0.270), "time": (1.170, 0.830)}},
 }
-TABLE_TASKS = ("reach", "transfer", "end_to_end", "chained")
-AGENT_NAMES = {"hybrid": "Hybrid DDPG", "ddpg": "DDPG"}
+CAPTIONS = {"reach": "Table 1, box reach (50 trials × 10 environments)",
+            "transfer": "Table 2, box transfer (17 trials × 10 environments)",
+            "end_to_end": "End-to-end (§5.3; the paper reports that it fails, Fig. 11)",
+            "chained": "Chained reach → scripted grasp → transfer (beyond the paper)"}
+ROWS = {"plain": "snnrl, the paper's algorithm (plain DDPG)", "default": "snnrl, default (TD3 stabilisers)"}
+HEADER = ["| | success, Hybrid DDPG | success, DDPG | time (s), Hybrid DDPG | time (s), DDPG |",
+          "|---|---|---|---|---|"]
 
 
-def merge_seeds(seed_results):
-    """Records of several seeds joined per evaluation environment."""
-    return [sum((seed[e] for seed in seed_results), []) for e in range(len(seed_results[0]))]
+def pm(mean, std, digits=3):
+    if mean is None:
+        return "n/a"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def task_metrics(runs):
-    """runs: list over seeds of {"records", "extra", "train"} -> the SPEC §8 entry."""
-    metrics = summarise(merge_seeds([r["records"] for r in runs]))
-    metrics["seed_success"] = [summarise(r["records"])["success_mean"] for r in runs]
-    finals = [r["extra"].get("final") for r in runs if r["extra"].get("final")]
-    if finals:
-        metrics["final_checkpoint"] = {
-            "success_mean": float(np.mean([f["success_mean"] for f in finals])),
-            "seed_success": [f["success_mean"] for f in finals]}
-    trains = [r["train"] for r in runs if r.get("train")]
-    if trains:
-        metrics["training"] = {k: [t[k] for t in trains]
-                               for k in ("wall_s", "env_steps", "updates", "best_episode", "best_check")}
-        metrics["training"]["best_low_start_check"] = [t["best_low_start_check"] for t in trains]
-    return metrics
+def ci(interval, digits=2, sign=False):
+    """A 95% interval as [lo, hi]."""
+    if not interval:
+        return ""
+    f = f"{{:{'+' if sign else ''}.{digits}f}}"
+    return f"[{f.format(interval[0])}, {f.format(interval[1])}]"
 
 
-def energy_metrics(runs, protocol):
-    """Energy per action on the reach evaluation (SPEC §9), both actors."""
-    env = make_env("reach")
-    hybrid_runs = [r for r in runs.get(("reach", "hybrid"), []) if r["extra"].get("spikes_per_action")]
-    if not hybrid_runs:
-        return None
-    per_layer = [np.mean([np.asarray(r["extra"]["spikes_per_action"][l]) for r in hybrid_runs], axis=0)
-                 for l in range(len(hybrid_runs[0]["extra"]["spikes_per_action"]))]
-    n_out = len(per_layer[-1])   # act_dim x the population per action (1 for rate decoding)
-    sizes = (2 * env.obs_dim,) + tuple(protocol.actor_hidden) + (n_out,)
-    readout = n_out if protocol.decoding == "population" else 0   # one MAC per output neuron
-    hybrid = spiking_energy(sizes, protocol.timesteps, [c[None, :] for c in per_layer], readout)
-    ddpg = deep_energy((env.obs_dim,) + tuple(protocol.actor_hidden) + (env.act_dim,))
-    return energy_table(hybrid, ddpg)
+def entry(e, key):
+    """μ ± σ [95% interval] of one table cell."""
+    if not e:
+        return "not run"
+    text = pm(e[f"{key}_mean"], e[f"{key}_std"])
+    return f"{text} {ci(e.get(f'{key}_ci'))}".strip()
 
 
-def build_metrics(runs, protocol, config, wall_s, machine_speed=None):
-    """runs: {(task, agent): [per-seed run dicts]} -> the metrics.json dict (SPEC §8).
-    machine_speed: reach control steps/s on one core (reproduce.machine_speed)."""
-    metrics = {"config": config, "wall_s": wall_s}
-    if machine_speed:
-        metrics["machine_speed"] = machine_speed
-    for task in TABLE_TASKS:
-        entries = {agent: task_metrics(runs[(task, agent)]) for agent in AGENTS if runs.get((task, agent))}
-        if entries:
-            metrics[task] = entries
-    energy = energy_metrics(runs, protocol)
-    if energy:
-        metrics["energy"] = energy
-    return metrics
+def seeds_text(e):
+    return ", ".join(f"{s:.2f}" for s in e["seed_success"]) if e else "n/a"
 
 
-def ablation_metrics(runs, ablations):
-    """{(task, label, seed): run} of the ABLATIONS variants -> {task: {label: entry}}."""
-    out = {}
-    for label, (agent, changes) in ablations.items():
-        for task in sorted({k[0] for k in runs if k[1] == label}):
-            seeds = [runs[k] for k in sorted(runs) if k[:2] == (task, label)]
-            entry = task_metrics(seeds)
-            entry["agent"], entry["changes"] = agent, {k: str(v) for k, v in changes.items()}
-            out.setdefault(task, {})[label] = entry
-    return out
+def task_table(metrics, task):
+    """One of the paper's tables: its numbers, then ours under the paper's algorithm and
+    under the default, with intervals and per-seed success."""
+    rows = {"plain": metrics.get(f"{task}_plain"), "default": metrics.get(task)}
+    lines = [f"**{CAPTIONS[task]}**", "", *HEADER]
+    if task in PAPER:
+        p = PAPER[task]
+        lines.append("| paper | " + " | ".join([pm(*p[a]["success"]) for a in AGENTS]
+                                               + [pm(*p[a]["time"]) for a in AGENTS]) + " |")
+    for name, m in rows.items():
+        if m:
+            label = ROWS[name] if rows["plain"] else "snnrl, best check"
+            lines.append(f"| {label} | " + " | ".join(
+                [entry(m.get(a), "success") for a in AGENTS] + [entry(m.get(a), "time") for a in AGENTS]) + " |")
+    for name, m in rows.items():
+        if m and any(m.get(a, {}).get("final_checkpoint") for a in AGENTS):
+            finals = [m[a]["final_checkpoint"]["success_mean"] if m.get(a, {}).get("final_checkpoint")
+                      else None for a in AGENTS]
+            what = "plain, final weights" if name == "plain" else "final weights"
+            lines.append(f"| snnrl, {what} | " + " | ".join(
+                "n/a" if f is None else f"{f:.3f}" for f in finals) + " | | |")
+    for name, m in rows.items():
+        if m:
+            what = "plain, per seed" if name == "plain" else "per seed"
+            lines.append(f"| snnrl, {what} | " + " | ".join(seeds_text(m.get(a)) for a in AGENTS) + " | | |")
+    sentence = comparison_sentence(metrics, task)
+    return lines + ([""] + [sentence] if sentence else []) + [""]
+
+
+def difference_text(c):
+    return f"{c['difference']:+.3f} {ci(c['difference_ci'], 2, sign=True)}"
+
+
+def comparison_sentence(metrics, task):
+    """What the two rows of a table show together, from the comparisons' intervals."""
+    comparison = metrics.get("comparison", {})
+    parts = []
+    for key, under in ((f"{task}_plain", "under the paper's algorithm (plain DDPG)"),
+                       (task, "with the TD3 stabilisers")):
+        c = comparison.get(key)
+        if c:
+            reading = {"hybrid ahead": "the hybrid agent is ahead by",
+                       "DDPG ahead": "classical DDPG is ahead: hybrid − DDPG is",
+                       "cannot tell": "the two cannot be told apart: hybrid − DDPG is"}[c["verdict"]]
+            parts.append(f"{under}, {reading} {difference_text(c)}")
+    if not parts:
+        return ""
+    text = "; ".join(parts)
+    return text[0].upper() + text[1:] + " (95% intervals, stratified bootstrap over seeds)."
+
+
+CLAIM = {"hybrid ahead": "supports the paper's claim that the hybrid agent beats classical DDPG",
+         "DDPG ahead": "does not support the paper's claim: classical DDPG does better",
+         "cannot tell": "cannot tell whether the hybrid agent beats classical DDPG (the interval "
+                        "of the difference spans 0)"}
+
+
+def comparison_section(metrics):
+    """Hybrid against DDPG, per table: the difference and P(hybrid > DDPG) with intervals."""
+    comparison = metrics.get("comparison", {})
+    if not comparison:
+        return []
+    lines = ["**Hybrid against DDPG (SPEC §13)**", "",
+             "| table | hybrid − DDPG, success | P(hybrid > DDPG) | this run |", "|---|---|---|---|"]
+    for key, c in comparison.items():
+        lines.append(f"| {key.replace('_', ' ')} | {difference_text(c)} | {c['p_improvement']:.2f} "
+                     f"{ci(c['p_improvement_ci'])} | {c['verdict']} |")
+    lines.append("")
+    for task in ("reach", "transfer"):
+        for key, what in ((f"{task}_plain", "the paper's algorithm"), (task, "the stabilised default")):
+            if key in comparison:
+                lines.append(f"- {task}, {what}: this run {CLAIM[comparison[key]['verdict']]}.")
+    return lines + [""]
+
+
+def generalisation_section(metrics):
+    """The best-check actors away from the 10 evaluation environments (SPEC §13)."""
+    g = metrics.get("generalisation")
+    if not g:
+        return []
+    some = next(iter(next(iter(g.values())).values()))
+    lines = [f"**Generalisation: {some['configs']} configurations over the whole workspace × "
+             f"{some['trials']} trials (SPEC §13)**", "",
+             "| task | agent | the 10 evaluation environments | whole workspace | low starts |",
+             "|---|---|---|---|---|"]
+    for task, agents in g.items():
+        for agent, e in agents.items():
+            low = e.get("low_start")
+            table = metrics.get(task, {}).get(agent)
+            lines.append(f"| {task} | {agent} | {table['success_mean']:.3f} {ci(table.get('success_ci'))} | "
+                         if table else f"| {task} | {agent} | n/a | ")
+            lines[-1] += (f"{e['success_mean']:.3f} {ci(e['success_ci'])} | "
+                          + (f"{low['success_mean']:.3f} {ci(low['success_ci'])} ({low['configs']})"
+                             if low else "–") + " |")
+    lines += ["", "Low starts: the gripper starts low for how far it is to the side of the box "
+              "(D_y < D_x / 2), an approach the two training starts do not show.", ""]
+    return lines
+
+
+def results_tables(metrics):
+    """The paper-format tables with intervals, the comparison and the generalisation, as Markdown."""
+    lines = []
+    for task in CAPTIONS:
+        if task in metrics or f"{task}_plain" in metrics:
+            lines += task_table(metrics, task)
+    return "\n".join(lines + comparison_section(metrics) + generalisation_section(metrics))
 
 
 def ablations_section(metrics):
@@ -98,57 +167,8 @@ def ablations_section(metrics):
         for label, e in list(main.items()) + list(entries.items()):
             changes = ", ".join(f"{k}={v}" for k, v in e.get("changes", {}).items()) or "(the main run)"
             rows.append(f"| {task} | {label} | {e.get('agent', label)} | {changes} | "
-                        f"{pm(e['success_mean'], e['success_std'])} | {pm(e['time_mean'], e['time_std'])} | "
-                        f"{', '.join(f'{x:.2f}' for x in e['seed_success'])} |")
+                        f"{entry(e, 'success')} | {entry(e, 'time')} | {seeds_text(e)} |")
     return "\n".join(rows) + "\n"
-
-
-def write_metrics(path, metrics):
-    write_atomic(path, json.dumps(metrics, indent=1, default=float) + "\n")
-
-
-# ---- REPORT.md ----------------------------------------------------------------------
-
-def pm(mean, std, digits=3):
-    if mean is None:
-        return "n/a"
-    return f"{mean:.{digits}f} ± {std:.{digits}f}"
-
-
-def results_tables(metrics):
-    """The paper-format tables (μ ± σ over the 10 evaluation environments) as Markdown."""
-    lines = []
-    captions = {"reach": "Table 1, box reach (50 trials × 10 environments)",
-                "transfer": "Table 2, box transfer (17 trials × 10 environments)",
-                "end_to_end": "End-to-end (§5.3; the paper reports that it fails, Fig. 11)",
-                "chained": "Chained reach → scripted grasp → transfer (beyond the paper)"}
-    for task in TABLE_TASKS:
-        if task not in metrics:
-            continue
-        lines += [f"**{captions[task]}**", "",
-                  "| | success, Hybrid DDPG | success, DDPG | time (s), Hybrid DDPG | time (s), DDPG |",
-                  "|---|---|---|---|---|"]
-        if task in PAPER:
-            p = PAPER[task]
-            lines.append("| paper | " + " | ".join(
-                [pm(*p[a]["success"]) for a in AGENTS] + [pm(*p[a]["time"]) for a in AGENTS]) + " |")
-        m = metrics[task]
-
-        def cell(agent, key):
-            e = m.get(agent)
-            return pm(e[f"{key}_mean"], e[f"{key}_std"]) if e else "not run"
-        lines.append("| snnrl, best check | " + " | ".join(
-            [cell(a, "success") for a in AGENTS] + [cell(a, "time") for a in AGENTS]) + " |")
-        finals = [m[a]["final_checkpoint"]["success_mean"] if m.get(a, {}).get("final_checkpoint") else None
-                  for a in AGENTS]
-        if any(f is not None for f in finals):
-            lines.append("| snnrl, final weights | " + " | ".join(
-                "n/a" if f is None else f"{f:.3f}" for f in finals) + " | | |")
-        seeds = [m[a]["seed_success"] if a in m else [] for a in AGENTS]
-        lines.append("| snnrl, per seed | " + " | ".join(
-            ", ".join(f"{s:.2f}" for s in ss) or "n/a" for ss in seeds) + " | | |")
-        lines.append("")
-    return "\n".join(lines)
 
 
 def redone_section(redone):
@@ -181,13 +201,13 @@ def energy_section(metrics):
 
 
 def training_section(metrics):
-    lines = ["| task | agent | env steps | updates | wall (s) | episode of the best check | "
+    lines = ["| table | agent | env steps | updates | wall (s) | episode of the best check | "
              "its low-start check |", "|---|---|---|---|---|---|---|"]
-    for task in ("reach", "transfer", "end_to_end"):
+    for key in ("reach", "reach_plain", "transfer", "transfer_plain", "end_to_end"):
         for agent in AGENTS:
-            t = metrics.get(task, {}).get(agent, {}).get("training")
+            t = metrics.get(key, {}).get(agent, {}).get("training")
             if t:
-                lines.append(f"| {task} | {agent} | {', '.join(map(str, t['env_steps']))} | "
+                lines.append(f"| {key.replace('_', ' ')} | {agent} | {', '.join(map(str, t['env_steps']))} | "
                              f"{', '.join(map(str, t['updates']))} | "
                              f"{', '.join(f'{w:.0f}' for w in t['wall_s'])} | "
                              f"{', '.join(map(str, t['best_episode']))} | "
@@ -206,31 +226,42 @@ def reproducibility_text(blas):
     ran = (f"This run's BLAS: {blas['library']}, kernel {blas['kernel'] or 'unknown'}, "
            f"{blas['threads'] or 'unknown'} thread(s) per process. ") if blas else ""
     return (ran + "Bit for bit: the same seeds and settings on the same machine and BLAS give the same "
-            "numbers, whatever --jobs (every process trains on one BLAS thread). Not bit for bit: on "
-            "another CPU or BLAS kernel the float32 products round differently and the trainings "
-            "diverge; the confidence intervals are for that spread.")
+            "numbers, whatever --jobs or the executor (every process trains on one BLAS thread; "
+            "tested). Not bit for bit: on another CPU or BLAS kernel the float32 products round "
+            "differently and the trainings diverge (the same code and seeds gave classical-DDPG reach "
+            "0.972 on one machine and 0.886 on another); the confidence intervals are for that spread.")
+
+
+def timing_text(metrics):
+    """Wall time, the machine's speed, the normalised minutes against the budget (SPEC §8)."""
+    text = f"{metrics['wall_s'] / 60:.1f} min of wall time"
+    if metrics.get("machine_speed"):
+        text += (f" on a machine that steps reach at {metrics['machine_speed']:,.0f} control steps/s on "
+                 f"one core (measured before the trainings; wall times scale with it): "
+                 f"{metrics['normalised_minutes']:.1f} normalised minutes (wall x S / 12,000), against a "
+                 f"budget of 30 normalised minutes ({metrics['budget_minutes']:.1f} min here)")
+    return text
 
 
 def write_report(path, metrics, figures, command):
     cfg = metrics["config"]
     text = "\n".join([
         "# snnrl results", "",
-        f"Produced by `{command}` in {metrics['wall_s'] / 60:.1f} min of wall time"
-        + (f", on a machine that steps reach at {metrics['machine_speed']:,.0f} control steps/s on "
-           "one core (benchmarks/bench_world.py; wall times scale with it)"
-           if metrics.get("machine_speed") else "") + ". "
+        f"Produced by `{command}` in {timing_text(metrics)}. "
         f"Seeds: {', '.join(map(str, cfg['seeds']))}. Every number below is computed from this "
         "run's evaluation records (metrics.json); the paper's numbers are quoted beside them.", "",
         "Success: mean over trials and seeds per evaluation environment, then μ ± σ over the 10 "
-        "environments (the paper's format). Time: simulated seconds from the episode's start to "
-        "success, μ ± σ over successful trials (SPEC §2.8). \"best check\" evaluates, per seed, the "
-        "weights of the best noise-free check on the training environments during training (as "
-        "Tang et al. did; in reach, ties go to the better check on low starts over the training "
-        "boxes, configs.LOW_STARTS); \"final weights\" the weights at the end of training.", "",
+        "environments (the paper's format) and, in brackets, its 95% confidence interval (stratified "
+        "bootstrap over seeds within environments, 10,000 replicates; SPEC §13). Time: simulated "
+        "seconds from the episode's start to success, μ ± σ over successful trials (SPEC §2.8). "
+        "Each row evaluates, per seed, the weights of the best noise-free check on the training "
+        "environments during training (as Tang et al. did; in reach, ties go to the better check on "
+        "low starts over the training boxes, configs.LOW_STARTS); \"final weights\" the weights at the "
+        "end of training. \"The paper's algorithm\" is plain DDPG (Lillicrap et al.), as the paper "
+        "and Tang et al. train; the default adds TD3's stabilisers (SPEC §6).", "",
         results_tables(metrics),
         *(["## Ablations", "", "Variants trained with the same budget and seeds "
-            "(`reproduce.py --ablations`); \"plain\" is DDPG without the TD3 stabilisers.", "",
-            ablations_section(metrics)] if metrics.get("ablations") else []),
+            "(`reproduce.py --ablations`).", "", ablations_section(metrics)] if metrics.get("ablations") else []),
         *(redone_section(metrics["redone"]) if metrics.get("redone") else []),
         "## Energy per action (SPEC §9)", "", energy_section(metrics),
         "## Training", "",

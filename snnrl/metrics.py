@@ -1,0 +1,127 @@
+"""metrics.json from a run's evaluation records (SPEC §8, §9, §13): the table entries with
+their confidence intervals, the hybrid-against-DDPG comparisons, the generalisation
+table, energy per action and the run's wall time against its budget. Numbers only;
+snnrl.report writes them out as text.
+"""
+
+import json
+
+import numpy as np
+
+from snnrl import stats
+from snnrl.configs import GENERALISATION_CONFIGS, is_low_start
+from snnrl.energy import deep_energy, energy_table, spiking_energy
+from snnrl.experiments import AGENTS, summarise
+from snnrl.files import write_atomic
+from snnrl.tasks import make_env
+
+TABLE_KEYS = ("reach", "reach_plain", "transfer", "transfer_plain", "end_to_end", "chained")
+REFERENCE_SPEED = 12_000        # reach control steps/s on one core that the budget is stated at
+BUDGET_MINUTES = 30             # SPEC §8: 30 min x 12,000 / S on 2 cores
+
+
+def merge_seeds(seed_results):
+    """Records of several seeds joined per evaluation environment."""
+    return [sum((seed[e] for seed in seed_results), []) for e in range(len(seed_results[0]))]
+
+
+def task_metrics(runs, key=()):
+    """runs: list over seeds of {"records", "extra", "train"} -> the SPEC §8 entry, with
+    95% intervals of its success and time (SPEC §13; `key` seeds their generator)."""
+    records = [r["records"] for r in runs]
+    metrics = summarise(merge_seeds(records))
+    metrics["seed_success"] = [summarise(r)["success_mean"] for r in records]
+    metrics["success_ci"] = stats.success_interval(stats.scores(records), stats.generator(*key, "success"))
+    metrics["time_ci"] = stats.time_interval(*stats.time_cells(records), stats.generator(*key, "time"))
+    finals = [r["extra"].get("final") for r in runs if r["extra"].get("final")]
+    if finals:
+        metrics["final_checkpoint"] = {
+            "success_mean": float(np.mean([f["success_mean"] for f in finals])),
+            "seed_success": [f["success_mean"] for f in finals]}
+    trains = [r["train"] for r in runs if r.get("train")]
+    if trains:
+        metrics["training"] = {k: [t[k] for t in trains] for k in (
+            "wall_s", "env_steps", "updates", "best_episode", "best_check", "best_low_start_check")}
+    return metrics
+
+
+def comparison_metrics(runs, key):
+    """Hybrid against DDPG on one table (SPEC §13), or None without both agents."""
+    if not (runs.get((key, "hybrid")) and runs.get((key, "ddpg"))):
+        return None
+    hybrid, ddpg = (stats.scores([r["records"] for r in runs[(key, a)]]) for a in AGENTS)
+    return stats.compare(hybrid, ddpg, stats.generator(key, "comparison"))
+
+
+def generalisation_metrics(runs):
+    """{(task, agent): [per-seed runs]} of the generalisation evaluations -> {task: {agent:
+    entry}}: success over GENERALISATION_CONFIGS with its interval, and on the low starts."""
+    out = {}
+    for (task, agent), seed_runs in sorted(runs.items()):
+        cells = stats.scores([r["records"] for r in seed_runs])      # (seeds, configurations)
+        entry = {"success_mean": float(cells.mean()), "seed_success": cells.mean(axis=1).tolist(),
+                 "success_ci": stats.success_interval(cells, stats.generator("generalisation", task, agent)),
+                 "configs": cells.shape[1], "trials": seed_runs[0]["extra"]["trials"]}
+        if task == "reach":
+            low = np.array([is_low_start(c) for c in GENERALISATION_CONFIGS[task][:cells.shape[1]]])
+            entry["low_start"] = {
+                "success_mean": float(cells[:, low].mean()), "configs": int(low.sum()),
+                "success_ci": stats.success_interval(cells[:, low], stats.generator("low", task, agent))}
+        out.setdefault(task, {})[agent] = entry
+    return out
+
+
+def energy_metrics(runs, protocol):
+    """Energy per action on the reach evaluation (SPEC §9), both actors."""
+    env = make_env("reach")
+    hybrid_runs = [r for r in runs.get(("reach", "hybrid"), []) if r["extra"].get("spikes_per_action")]
+    if not hybrid_runs:
+        return None
+    per_layer = [np.mean([np.asarray(r["extra"]["spikes_per_action"][l]) for r in hybrid_runs], axis=0)
+                 for l in range(len(hybrid_runs[0]["extra"]["spikes_per_action"]))]
+    n_out = len(per_layer[-1])   # act_dim x the population per action (1 for rate decoding)
+    sizes = (2 * env.obs_dim,) + tuple(protocol.actor_hidden) + (n_out,)
+    readout = n_out if protocol.decoding == "population" else 0   # one MAC per output neuron
+    hybrid = spiking_energy(sizes, protocol.timesteps, [c[None, :] for c in per_layer], readout)
+    ddpg = deep_energy((env.obs_dim,) + tuple(protocol.actor_hidden) + (env.act_dim,))
+    return energy_table(hybrid, ddpg)
+
+
+def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None):
+    """runs: {(table key, agent): [per-seed run dicts]} -> the metrics.json dict (SPEC §8).
+    machine_speed: reach control steps/s on one core (reproduce.machine_speed)."""
+    metrics = {"config": config, "wall_s": wall_s}
+    if machine_speed:
+        metrics["machine_speed"] = machine_speed
+        metrics["normalised_minutes"] = wall_s / 60 * machine_speed / REFERENCE_SPEED
+        metrics["budget_minutes"] = BUDGET_MINUTES * REFERENCE_SPEED / machine_speed
+    for key in TABLE_KEYS:
+        entries = {agent: task_metrics(runs[(key, agent)], (key, agent)) for agent in AGENTS
+                   if runs.get((key, agent))}
+        if entries:
+            metrics[key] = entries
+    comparisons = {key: comparison_metrics(runs, key) for key in TABLE_KEYS}
+    if any(comparisons.values()):
+        metrics["comparison"] = {k: v for k, v in comparisons.items() if v}
+    if generalisation:
+        metrics["generalisation"] = generalisation_metrics(generalisation)
+    energy = energy_metrics(runs, protocol)
+    if energy:
+        metrics["energy"] = energy
+    return metrics
+
+
+def ablation_metrics(runs, ablations):
+    """{(task, label, seed): run} of the ABLATIONS variants -> {task: {label: entry}}."""
+    out = {}
+    for label, (agent, changes) in ablations.items():
+        for task in sorted({k[0] for k in runs if k[1] == label}):
+            seeds = [runs[k] for k in sorted(runs) if k[:2] == (task, label)]
+            entry = task_metrics(seeds, (task, label))
+            entry["agent"], entry["changes"] = agent, {k: str(v) for k, v in changes.items()}
+            out.setdefault(task, {})[label] = entry
+    return out
+
+
+def write_metrics(path, metrics):
+    write_atomic(path, json.dumps(metrics, indent=1, default=float) + "\n")
