@@ -1,0 +1,392 @@
+"""Neuromorphic export: the spiking actor as a NIR graph (SPEC §12).
+
+The paper's case for the hybrid agent is that its actor runs on neuromorphic hardware
+(§1, §5). NIR, the Neuromorphic Intermediate Representation (the `nir` package; Pedersen
+et al., Nat. Commun. 2024), is the format that snnTorch, Norse, Lava, Rockpool, Sinabs and
+the SpiNNaker2 tool chain read. NIR is continuous-time; our neuron (snnrl.lif) is its
+CubaLIF under forward Euler with a step dt:
+
+    tau_syn dI/dt = -I + w_in S        ->  I_t = (1 - dt/tau_syn) I_{t-1} + (dt/tau_syn) w_in S_t
+    tau_mem dv/dt = v_leak - v + r I   ->  v_t = (1 - dt/tau_mem) v_{t-1} + (dt/tau_mem) r I_t
+    z = H(v - v_threshold), then v -> v_reset
+
+so tau_syn = dt / (1 - CURRENT_DECAY), tau_mem = dt / (1 - VOLTAGE_DECAY), w_in = tau_syn / dt
+and r = tau_mem / dt give c_t = 0.5 c_{t-1} + I_t and v_t = 0.75 v_{t-1} + c_t, and v_leak = 0,
+v_reset = 0 (a reset in the spiking step is our (1 - o_{t-1})), v_threshold = V_TH (strict
+>, as ours). Layer i is Affine(W_i.T, b_i) -> CubaLIF; the bias enters every step, as ours.
+
+Outside the graph, in its metadata (dt, T, encoding, decoding): the encoder (the graph
+consumes spike trains [T, 2 obs_dim]) and the decoding. Rate: action = 2 count / T - 1.
+Population (PopSAN): the readout tanh(w . count / T + b) per action, w and b in the
+metadata; `readout=True` also appends it as an Affine(block-diagonal w / T, b / T) whose
+output, summed over the T steps, is the pre-tanh. Not representable, and irrelevant
+to inference: the surrogate gradient and detach_reset.
+
+    python -m snnrl.neuromorphic CHECKPOINT.npz OUT.nir [--which best|final] [--readout]
+"""
+
+import argparse
+import io
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from snnrl.experiments import actor_from_checkpoint
+from snnrl.files import UnreadableFile, write_atomic
+from snnrl.lif import CURRENT_DECAY, DECODINGS, ENCODINGS, V_TH, VOLTAGE_DECAY, SpikingActor
+
+DT = 1e-4              # the Euler step: snnTorch's import_from_nir fixes it (Norse takes dt=)
+INSTALL = 'pip install -e ".[nir]"'
+HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"   # how every .nir file (an HDF5 file) starts
+TOLERANCE = 1e-9   # how far a graph's value (a decay, a gain, V_th) may be from ours: rounding
+
+
+def load_nir():
+    """The nir package, or an ImportError that says how to get it."""
+    try:
+        import nir
+    except ImportError:
+        raise ImportError(f"NIR export needs the nir package: {INSTALL}") from None
+    return nir
+
+
+def missing_nir():
+    """None if nir is installed, else one line saying how to get it (for reproduce.py)."""
+    try:
+        load_nir()
+    except ImportError as err:
+        return f"NIR export skipped: {err}"
+    return None
+
+
+# ---- SpikingActor -> NIR -----------------------------------------------------------------
+
+def cuba_lif(nir, n, dt=DT):
+    """Our LIF (snnrl.lif) as n CubaLIF neurons under forward Euler with step dt (SPEC §12)."""
+    tau_syn = dt / (1 - CURRENT_DECAY)              # 1 - dt / tau_syn = CURRENT_DECAY
+    tau_mem = dt / (1 - VOLTAGE_DECAY)              # 1 - dt / tau_mem = VOLTAGE_DECAY
+    full = lambda value: np.full(n, value, dtype=np.float64)
+    return nir.CubaLIF(tau_syn=full(tau_syn), tau_mem=full(tau_mem),
+                       w_in=full(tau_syn / dt),     # (dt / tau_syn) w_in = 1: I_t enters whole
+                       r=full(tau_mem / dt),        # (dt / tau_mem) r = 1:   c_t enters whole
+                       v_leak=full(0.0), v_threshold=full(V_TH), v_reset=full(0.0))
+
+
+def outside_graph(actor, readout):
+    """The metadata: what runs before and after the graph, as values and in words."""
+    meta = {"format": "snnrl.spiking_actor", "dt": DT, "timesteps": actor.timesteps,
+            "encoding": actor.encoding, "decoding": actor.decoding,
+            "population": actor.population, "readout": bool(readout),
+            "input": f"spike trains [T, batch, {2 * actor.obs_dim}]: each observation x in "
+                     "[-1, 1] fires two neurons at rates (max(x, 0), max(-x, 0)), "
+                     f"{actor.encoding} (snnrl.lif.encode_{actor.encoding}); states zeroed per action"}
+    if actor.decoding == "rate":
+        meta["output"] = "action = 2 * (spike count over the T steps) / T - 1"
+        return meta
+    meta["output"] = ("action[a] = tanh(decoder_weight[a] . count[a] / T + decoder_bias[a]), count[a] "
+                      "the spike counts of the a-th group of `population` outputs"
+                      + (" = tanh(sum over the T steps of node 'readout''s output)" if readout else ""))
+    # exact here; the readout node's w / T, b / T are rounded
+    meta["decoder_weight"] = actor.decoder_weight.data.copy()
+    meta["decoder_bias"] = actor.decoder_bias.data.copy()
+    return meta
+
+
+def block_diagonal(w):
+    """PopSAN's decoder w [act_dim, P] as one matrix [act_dim, act_dim P]: action a reads
+    only its own P output neurons."""
+    act_dim, population = w.shape
+    return (np.eye(act_dim, dtype=w.dtype)[:, :, None] * w[None]).reshape(act_dim, act_dim * population)
+
+
+def readout_affine(nir, actor):
+    """PopSAN's readout as an Affine per step: block-diagonal w / T and b / T."""
+    T = actor.timesteps
+    return nir.Affine(weight=block_diagonal(actor.decoder_weight.data) / T, bias=actor.decoder_bias.data / T)
+
+
+def to_nir(actor, readout=False):
+    """A SpikingActor as a nir.NIRGraph: Input -> (fc_i: Affine -> lif_i: CubaLIF) per layer
+    [-> readout: Affine] -> Output. `readout` (population decoding only) appends PopSAN's
+    readout: the action is tanh of its output summed over the T steps."""
+    nir = load_nir()
+    if not isinstance(actor, SpikingActor):
+        raise TypeError(f"to_nir exports a SpikingActor, got {type(actor).__name__} "
+                        "(a deep actor has no spiking network to export)")
+    if readout and actor.decoding != "population":
+        raise ValueError("readout=True needs an actor with population decoding (rate decoding "
+                         "has no readout: action = 2 count / T - 1)")
+    nodes = {"input": nir.Input(input_type=np.array([2 * actor.obs_dim]))}
+    for i, layer in enumerate(actor.layers):
+        nodes[f"fc{i}"] = nir.Affine(weight=np.ascontiguousarray(layer.weight.data.T),  # (out, in)
+                                     bias=layer.bias.data.copy())
+        nodes[f"lif{i}"] = cuba_lif(nir, layer.bias.data.shape[0])
+    if readout:
+        nodes["readout"] = readout_affine(nir, actor)
+    last = nodes[list(nodes)[-1]]
+    nodes["output"] = nir.Output(output_type=last.output_type["output"])
+    names = list(nodes)
+    return nir.NIRGraph(nodes=nodes, edges=list(zip(names[:-1], names[1:])),
+                        metadata=outside_graph(actor, readout))
+
+
+# ---- NIR -> SpikingActor: only graphs of our neuron model --------------------------------
+
+def chain(graph):
+    """The node names from the Input to the Output, if the edges are one chain through all
+    nodes; ValueError naming the node otherwise."""
+    nir = load_nir()
+    succ, pred = {}, {}
+    for a, b in graph.edges:
+        for name in (a, b):
+            if name not in graph.nodes:
+                raise ValueError(f"edges: edge ({a!r}, {b!r}) names a node {name!r} the graph does not have")
+        if a in succ:
+            raise ValueError(f"edges: node {a!r} has two outgoing edges (to {succ[a]!r} and {b!r}); "
+                             "snnrl's actor is a chain Input -> Affine -> CubaLIF -> ... -> Output")
+        if b in pred:
+            raise ValueError(f"edges: node {b!r} has two incoming edges (from {pred[b]!r} and {a!r}); "
+                             "snnrl's actor is a chain")
+        succ[a], pred[b] = b, a
+    inputs = [k for k, n in graph.nodes.items() if isinstance(n, nir.Input)]
+    if len(inputs) != 1:
+        raise ValueError(f"nodes: the graph has {len(inputs)} Input nodes {inputs}, snnrl's actor one")
+    order = inputs
+    while order[-1] in succ and len(order) <= len(graph.nodes):
+        order.append(succ[order[-1]])
+    if not isinstance(graph.nodes[order[-1]], nir.Output) or len(order) != len(graph.nodes):
+        off = sorted(set(graph.nodes) - set(order))
+        raise ValueError(f"edges: not a chain from {order[0]!r} to an Output through every node "
+                         f"(the path stops at {order[-1]!r}; off it: {off})")
+    return order
+
+
+def check_lif(name, node, n, dt):
+    """Refuse a CubaLIF that is not our LIF: other decays, gains, leak, reset or threshold."""
+    fields = {f: np.asarray(getattr(node, f), np.float64)
+              for f in ("tau_syn", "tau_mem", "w_in", "r", "v_leak", "v_reset", "v_threshold")}
+    for field, value in fields.items():
+        if value.shape != (n,):
+            raise ValueError(f"node {name!r}: {field} has shape {value.shape}, expected ({n},) "
+                             "(one value per neuron of the Affine before it)")
+    tau_syn, tau_mem = fields["tau_syn"], fields["tau_mem"]
+    rules = [  # field, what it gives under Euler with step dt, snnrl's value, in words
+        ("tau_syn", 1 - dt / tau_syn, CURRENT_DECAY, "a current decay 1 - dt / tau_syn",
+         f"CURRENT_DECAY = {CURRENT_DECAY}"),
+        ("tau_mem", 1 - dt / tau_mem, VOLTAGE_DECAY, "a voltage decay 1 - dt / tau_mem",
+         f"VOLTAGE_DECAY = {VOLTAGE_DECAY}"),
+        ("w_in", fields["w_in"] * dt / tau_syn, 1.0, "an input gain w_in dt / tau_syn",
+         "a gain of 1 (w_in = tau_syn / dt)"),
+        ("r", fields["r"] * dt / tau_mem, 1.0, "a current gain r dt / tau_mem", "a gain of 1 (r = tau_mem / dt)"),
+        ("v_leak", fields["v_leak"], 0.0, None, "v_leak = 0"),
+        ("v_reset", fields["v_reset"], 0.0, None, "v_reset = 0"),
+        ("v_threshold", fields["v_threshold"], V_TH, None, f"V_TH = {V_TH}"),
+    ]
+    for field, gives, ours, what, in_words in rules:
+        bad = np.flatnonzero(~(np.abs(gives - ours) <= TOLERANCE * max(1.0, abs(ours))))
+        if bad.size:
+            i = bad[0]
+            got = f" gives {what} = {gives[i]:.6g}" if what else ""
+            raise ValueError(f"node {name!r}: {field} = {fields[field][i]:.6g} (neuron {i}){got}, "
+                             f"snnrl's LIF has {in_words} (dt = {dt:g})")
+
+
+def check_affine(name, node, n_in, n_out=None):
+    """The weight (out, in) of an Affine fed by n_in neurons; returns its out size."""
+    weight, bias = np.asarray(node.weight), node.bias
+    if weight.ndim != 2 or weight.shape[1] != n_in or (n_out is not None and weight.shape[0] != n_out):
+        want = f"({'n' if n_out is None else n_out}, {n_in})"
+        raise ValueError(f"node {name!r}: weight has shape {weight.shape}, expected {want} (out, in)")
+    if bias is None or np.shape(bias) != (weight.shape[0],):
+        raise ValueError(f"node {name!r}: bias has shape {np.shape(bias)}, expected ({weight.shape[0]},)")
+    return weight.shape[0]
+
+
+def read_metadata(metadata):
+    """(dt, T, encoding, decoding, population) from a graph's metadata, or ValueError."""
+    metadata = metadata or {}
+    missing = [k for k in ("dt", "timesteps", "encoding", "decoding") if k not in metadata]
+    if missing:
+        raise ValueError(f"graph metadata: missing {missing} (snnrl.neuromorphic.to_nir writes dt, "
+                         "timesteps, encoding, decoding and population)")
+    dt, T = float(metadata["dt"]), metadata["timesteps"]
+    encoding, decoding = str(metadata["encoding"]), str(metadata["decoding"])
+    population = metadata.get("population", 1)
+    if not dt > 0:
+        raise ValueError(f"graph metadata: dt = {dt!r}, expected a positive step")
+    for field, value in (("timesteps", T), ("population", population)):
+        if not (np.ndim(value) == 0 and np.issubdtype(np.asarray(value).dtype, np.integer) and value >= 1):
+            raise ValueError(f"graph metadata: {field} = {value!r}, expected a positive integer")
+    for field, value, valid in (("encoding", encoding, ENCODINGS), ("decoding", decoding, DECODINGS)):
+        if value not in valid:
+            raise ValueError(f"graph metadata: {field} = {value!r}, expected one of {valid}")
+    return dt, int(T), encoding, decoding, int(population) if decoding == "population" else 1
+
+
+def decoder_from(graph, readout, n_out, T):
+    """PopSAN's decoder (w, b): the metadata's (exact), which the readout node, if any,
+    must carry as block-diagonal w / T and b / T."""
+    meta = graph.metadata
+    if "decoder_weight" not in meta or "decoder_bias" not in meta:
+        raise ValueError("graph metadata: decoding 'population' needs decoder_weight and decoder_bias")
+    w, b = np.asarray(meta["decoder_weight"]), np.asarray(meta["decoder_bias"])
+    if readout is not None:
+        node = graph.nodes[readout]
+        check_affine(readout, node, n_out, len(b))
+        for field, value, ours in (("weight", node.weight, block_diagonal(w) / T), ("bias", node.bias, b / T)):
+            if np.shape(value) != ours.shape or not np.allclose(value, ours, rtol=1e-6, atol=1e-7):
+                raise ValueError(f"node {readout!r}: {field} is not the block-diagonal decoder_{field} / T "
+                                 "of the metadata (PopSAN's readout: each action reads its own outputs)")
+    return w, b
+
+
+def from_nir(graph, rng=None):
+    """The SpikingActor of a graph that to_nir() wrote, or one of the same neuron model;
+    ValueError naming the node and the field for anything else."""
+    nir = load_nir()
+    if not isinstance(graph, nir.NIRGraph):
+        raise ValueError(f"from_nir reads a nir.NIRGraph, got {type(graph).__name__}")
+    dt, T, encoding, decoding, population = read_metadata(graph.metadata)
+    order = chain(graph)
+    n_in = int(np.prod(graph.nodes[order[0]].input_type["input"]))
+    if n_in % 2:
+        raise ValueError(f"node {order[0]!r}: {n_in} input neurons, snnrl's encoder gives 2 per observation")
+    state, layers, readout, n = {}, 0, None, n_in
+    body = order[1:-1]
+    for i, name in enumerate(body):
+        node = graph.nodes[name]
+        if i % 2 == 0 and i == len(body) - 1 and isinstance(node, nir.Affine):   # after the last LIF
+            if decoding != "population":
+                raise ValueError(f"node {name!r}: an Affine after the last CubaLIF, but the metadata's "
+                                 f"decoding is {decoding!r} (only 'population' has a readout)")
+            readout = name
+        elif not isinstance(node, (nir.Affine, nir.CubaLIF)[i % 2]):
+            want = ("Affine", "CubaLIF")[i % 2]
+            raise ValueError(f"node {name!r}: a {type(node).__name__} where snnrl's actor has a {want} "
+                             "(Input -> Affine -> CubaLIF per layer [-> PopSAN's readout Affine] -> Output)")
+        elif i % 2 == 0:
+            n = check_affine(name, node, n)
+            state[f"layers.{layers}.weight"] = np.asarray(node.weight).T
+            state[f"layers.{layers}.bias"] = np.asarray(node.bias)
+        else:
+            check_lif(name, node, n, dt)
+            layers += 1
+    if layers < 2:
+        raise ValueError(f"nodes: {layers} Affine -> CubaLIF layers, snnrl's actor has at least 2 "
+                         "(a hidden layer and the output layer)")
+    if n % population:
+        raise ValueError(f"node {body[2 * layers - 1]!r}: {n} output neurons, not a multiple of the "
+                         f"metadata's population = {population}")
+    dtype = np.asarray(state["layers.0.weight"]).dtype
+    dtype = dtype if dtype in (np.float32, np.float64) else np.float32
+    hidden = tuple(np.shape(state[f"layers.{i}.bias"])[0] for i in range(layers - 1))
+    actor = SpikingActor(n_in // 2, n // population, hidden, T, encoding, np.random.default_rng(rng),
+                         decoding, population, dtype=dtype)
+    if decoding == "population":
+        state["decoder.weight"], state["decoder.bias"] = decoder_from(graph, readout, n, T)
+    actor.load_state_dict(state)
+    return actor
+
+
+# ---- files -------------------------------------------------------------------------------
+
+def write(graph, path):
+    """nir.write to a buffer, then snnrl.files.write_atomic: never a half-written file."""
+    nir = load_nir()
+    buffer = io.BytesIO()
+    nir.write(buffer, graph)
+    write_atomic(path, buffer.getvalue())
+    return path
+
+
+def read(path):
+    """nir.read of `path`; UnreadableFile (naming the path and the damage) if it cannot be."""
+    nir = load_nir()
+    path = os.fspath(path)
+    try:
+        data = Path(path).read_bytes()     # small: read once, checked, then parsed from memory
+    except OSError as err:
+        raise UnreadableFile(path, err.strerror or str(err)) from None
+    if not data.startswith(HDF5_MAGIC):
+        raise UnreadableFile(path, "empty (0 bytes)" if not data else
+                             f"not a NIR file (not HDF5: it starts with {data[:len(HDF5_MAGIC)]!r})")
+    try:
+        return nir.read(io.BytesIO(data))
+    except OSError as err:
+        raise UnreadableFile(path, f"truncated or damaged HDF5 ({err})") from None
+    except (KeyError, ValueError, TypeError, AssertionError, AttributeError) as err:
+        raise UnreadableFile(path, f"an HDF5 file but not a NIR graph ({type(err).__name__}: {err})") from None
+
+
+# ---- checkpoints -------------------------------------------------------------------------
+
+def checkpoint_graph(path, which="best", readout=False):
+    """(graph, header) of a training checkpoint's spiking actor; graph None for a deep one.
+    `readout` applies to population decoding (rate decoding has none)."""
+    actor, header = actor_from_checkpoint(path, which)
+    if not isinstance(actor, SpikingActor):
+        return None, header
+    return to_nir(actor, readout and actor.decoding == "population"), header
+
+
+def export_checkpoints(checkpoint_paths, out_dir, readout=True):
+    """reproduce.py: `<out_dir>/nir/<checkpoint name>.nir` (so `<task>-hybrid-seed<s>.nir`) for
+    the best-check actor of every hybrid checkpoint among `checkpoint_paths`; deep agents'
+    are passed over. With `readout` (population decoding), the file carries PopSAN's
+    readout, so it turns spike trains into actions but for the sum over T and the tanh.
+    Returns the paths written."""
+    folder = Path(out_dir) / "nir"
+    written = []
+    for path in map(Path, checkpoint_paths):
+        graph, _ = checkpoint_graph(path, "best", readout)
+        if graph is not None:
+            folder.mkdir(parents=True, exist_ok=True)
+            written.append(write(graph, folder / (path.stem + ".nir")))
+    return written
+
+
+def describe(graph):
+    """One line: the graph's nodes and sizes."""
+    parts = []
+    for name in chain(graph):
+        node = graph.nodes[name]
+        size = int(np.prod(next(iter(node.output_type.values()))))
+        parts.append(f"{name}({size})")
+    return " -> ".join(parts)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m snnrl.neuromorphic",
+                                     description="Export a hybrid agent's spiking actor to a NIR file (SPEC §12).")
+    parser.add_argument("checkpoint", help="a training checkpoint, e.g. results/checkpoints/reach-hybrid-seed0.npz")
+    parser.add_argument("out", help="the NIR file to write, e.g. reach-hybrid-seed0.nir")
+    parser.add_argument("--which", choices=("best", "final"), default="best",
+                        help="the best check's weights (default) or the final ones")
+    parser.add_argument("--readout", action="store_true",
+                        help="append PopSAN's readout as a final Affine (population decoding; rate has none)")
+    args = parser.parse_args(argv)
+    hint = missing_nir()
+    if hint:
+        parser.exit(1, f"{parser.prog}: {hint}\n")
+    folder = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(folder):
+        parser.error(f"the folder of {args.out} does not exist")
+    try:
+        graph, header = checkpoint_graph(args.checkpoint, args.which, args.readout)
+    except (UnreadableFile, ValueError) as err:
+        parser.error(str(err))
+    if graph is None:
+        parser.error(f"{args.checkpoint} is a checkpoint of the {header['meta']['agent']!r} agent, whose "
+                     "actor is a deep MLP: only the hybrid agent's spiking actor exports to NIR")
+    write(graph, args.out)
+    meta = header["meta"]
+    print(f"wrote {args.out}: {meta['task']} {meta['agent']} seed {meta['seed']}, {args.which} weights, "
+          f"T = {graph.metadata['timesteps']}, {graph.metadata['encoding']} input, "
+          f"{graph.metadata['decoding']} decoding: {describe(graph)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
