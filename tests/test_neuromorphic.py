@@ -88,6 +88,25 @@ def test_the_graph_is_our_lif_as_cuba_lif_under_forward_euler(nir):
         assert np.all(lif.v_leak == 0) and np.all(lif.v_reset == 0) and np.all(lif.v_threshold == V_TH)
 
 
+def test_nirs_cuba_lif_equations_stepped_by_euler_are_our_lif(nir):
+    """NIR's documented CubaLIF (tau_syn I' = -I + w_in S, tau_mem v' = v_leak - v + r I,
+    z = v > v_th, v -> v_reset) under forward Euler with the graph's dt, in numpy, against
+    lif_forward: the same voltages before the reset, the same spikes (currents on a dyadic
+    grid, so both are exact and v lands on V_th)."""
+    lif = nm.to_nir(actor("rate")).nodes["lif0"]
+    dt = nm.DT
+    x = np.random.default_rng(0).integers(-4, 9, (8, 64, 12)) / 16         # I_t = o W + b [T, B, n]
+    ours_v, ours_o = lif_forward(x.copy())
+    I, v = np.zeros_like(x[0]), np.zeros_like(x[0])
+    for t in range(len(x)):
+        I = I + dt / lif.tau_syn * (-I + lif.w_in * x[t])
+        v = v + dt / lif.tau_mem * (lif.v_leak - v + lif.r * I)
+        z = v > lif.v_threshold
+        assert np.array_equal(v, ours_v[t]) and np.array_equal(z, ours_o[t] == 1)
+        v = np.where(z, lif.v_reset, v)
+    assert np.sum(ours_v == V_TH) > 0
+
+
 def test_the_metadata_survives_write_and_read(nir, tmp_path):
     for a, readout in ((actor("rate", encoding="bernoulli", timesteps=7), False),
                        (actor("population"), False), (actor("population"), True)):
