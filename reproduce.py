@@ -143,6 +143,19 @@ def write_figures(grouped, out):
     return figures
 
 
+def export_nir(out):
+    """The hybrid checkpoints as NIR graphs in out/nir/ (SPEC §12), or, without the optional
+    `nir` package, the line that says how to get it."""
+    from snnrl import neuromorphic
+    hint = neuromorphic.missing_nir()
+    if hint:
+        print(f"[run] {hint}", flush=True)
+        return {"missing": hint}
+    paths = neuromorphic.export_checkpoints(sorted((out / "checkpoints").glob("*.npz")), out)
+    print(f"[run] NIR: {len(paths)} spiking actors in {out / 'nir'}/", flush=True)
+    return {"files": [str(Path(p).relative_to(out)) for p in paths]}
+
+
 def update_readme(readme, tables):
     """Replace README.md's Results section between its markers with the run's tables.
     Returns what happened: "updated", "unchanged" (the same tables) or "no markers"."""
@@ -259,6 +272,7 @@ def write_outputs(args, argv, protocol, out, seeds, runs, redone, speed, started
         elif kind == "chained" or (task in args.only and label in AGENTS):
             grouped.setdefault((task or "chained", label), []).append(run)
     figures = write_figures(grouped, out)
+    nir_files = export_nir(out)
     command = ("python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     config = {"command": command, "quick": args.quick, "seeds": seeds, "only": list(args.only),
               "jobs": args.jobs, "dask": args.dask, "ablations": args.ablations, "blas": blas.info(),
@@ -268,6 +282,7 @@ def write_outputs(args, argv, protocol, out, seeds, runs, redone, speed, started
         metrics["ablations"] = M.ablation_metrics(ablations, ABLATIONS)
     if redone:
         metrics["redone"] = redone
+    metrics["nir"] = nir_files
     M.write_metrics(out / "metrics.json", metrics)
     report.write_report(out / "REPORT.md", metrics, figures, command)
     default_run = not (args.quick or args.episodes or args.trials or args.seeds not in (None, 3)) \

@@ -232,6 +232,20 @@ def reproducibility_text(blas):
             "0.972 on one machine and 0.886 on another); the confidence intervals are for that spread.")
 
 
+def nir_section(nir):
+    """The NIR files of the run, or how to get them (snnrl.neuromorphic)."""
+    if not nir:
+        return []
+    if "missing" in nir:
+        return ["## Neuromorphic export", "", nir["missing"], ""]
+    return ["## Neuromorphic export (SPEC §12)", "",
+            "NIR graphs of the spiking actors (best check, PopSAN readout included): "
+            + ", ".join(f"`{f}`" for f in nir["files"]) + ". Run one in snnTorch with "
+            "`snntorch.import_nir.import_from_nir(nir.read(path))` or in Norse with "
+            "`norse.torch.from_nir(nir.read(path), dt=1e-4)`, feeding the encoded spike trains step "
+            "by step; the action is tanh of the output summed over T (README, \"Neuromorphic export\").", ""]
+
+
 def timing_text(metrics):
     """Wall time, the machine's speed, the normalised minutes against the budget (SPEC §8)."""
     text = f"{metrics['wall_s'] / 60:.1f} min of wall time"
@@ -264,6 +278,7 @@ def write_report(path, metrics, figures, command):
             "(`reproduce.py --ablations`).", "", ablations_section(metrics)] if metrics.get("ablations") else []),
         *(redone_section(metrics["redone"]) if metrics.get("redone") else []),
         "## Energy per action (SPEC §9)", "", energy_section(metrics),
+        *nir_section(metrics.get("nir")),
         "## Training", "",
         f"Budget: {cfg['protocol']['episodes_per_env']} episodes per training environment "
         "(reach 2 environments, transfer and end-to-end 4).", "",

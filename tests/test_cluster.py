@@ -36,7 +36,7 @@ def local_run(tmp_path_factory):
 
 def comparable(out):
     metrics = without_wall_clock(json.loads((out / "metrics.json").read_text()))
-    for key in ("jobs", "blas"):
+    for key in ("jobs", "blas", "dask"):
         metrics["config"].pop(key)
     return metrics
 

@@ -23,13 +23,16 @@ def reproduce(*args):
 
 
 def without_wall_clock(metrics):
+    """metrics.json without what depends on the clock and the command line."""
     metrics = json.loads(json.dumps(metrics))
-    metrics.pop("wall_s")
+    for key in ("wall_s", "normalised_minutes", "budget_minutes"):
+        metrics.pop(key)
     assert metrics.pop("machine_speed") > 0
     metrics["config"].pop("command")
-    for task in ("reach", "transfer", "end_to_end"):
-        for agent in metrics[task].values():
-            agent["training"].pop("wall_s")
+    for key, entries in metrics.items():
+        for entry in entries.values() if isinstance(entries, dict) else ():
+            if isinstance(entry, dict) and "training" in entry:
+                entry["training"].pop("wall_s")
     return metrics
 
 
@@ -49,6 +52,8 @@ def test_every_output_is_written(first_run):
     assert "[reach hybrid seed 0] episode 2/2" in stdout   # progress is printed
     report = (out / "REPORT.md").read_text()
     assert "0.974 ± 0.040" in report and "Energy per action" in report
+    assert "snnrl, the paper's algorithm (plain DDPG)" in report and "Hybrid against DDPG" in report
+    assert "Generalisation:" in report and "normalised minutes" in report
     # the wall time comes with the machine's speed, which it scales with
     assert "control steps/s on one core" in report and "this machine:" in stdout
 
@@ -67,6 +72,20 @@ def test_metrics_layout(first_run):
             assert entry["time_mean"] is None or isinstance(entry["time_mean"], float)
             assert len(entry["per_env_success"]) == 10 and len(entry["per_env_time"]) == 10
             assert len(entry["seed_success"]) == 1
+    for key in ("reach", "transfer", "end_to_end", "chained", "reach_plain", "transfer_plain"):
+        for agent in ("hybrid", "ddpg"):
+            entry = metrics[key][agent]
+            lo, hi = entry["success_ci"]                 # SPEC §13: every entry has its interval
+            assert lo <= entry["success_mean"] <= hi
+            assert entry["time_ci"] is None or len(entry["time_ci"]) == 2
+        assert metrics["comparison"][key]["verdict"] in ("hybrid ahead", "DDPG ahead", "cannot tell")
+    assert metrics["reach_plain"]["hybrid"]["training"]["updates"][0] > 0   # the paper's algorithm, trained
+    for task in ("reach", "transfer"):
+        for agent in ("hybrid", "ddpg"):
+            g = metrics["generalisation"][task][agent]
+            assert g["configs"] == 20 and g["trials"] == 1 and 0 <= g["success_mean"] <= 1
+    assert "low_start" in metrics["generalisation"]["reach"]["hybrid"]
+    assert "nir" in metrics
     energy = metrics["energy"]
     assert energy["hybrid"]["sops"] > 0 and energy["ddpg"]["macs"] == 9 * 64 + 64 * 64 + 64 * 2
 

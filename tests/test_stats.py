@@ -1,0 +1,102 @@
+"""The intervals and the comparison (snnrl.stats, SPEC §13) on cases whose answer is known,
+and the generalisation set (configs.GENERALISATION_CONFIGS)."""
+
+import numpy as np
+import pytest
+
+from snnrl import stats
+from snnrl.configs import (EVAL_CONFIGS, GENERALISATION_CONFIGS, GENERALISATION_SIZE, TRAIN_CONFIGS,
+                           is_low_start)
+
+
+def rng():
+    return np.random.default_rng(0)
+
+
+def test_equal_seeds_give_a_zero_width_interval():
+    cells = np.tile(np.linspace(0.2, 1.0, 10), (3, 1))        # every seed scores alike
+    lo, hi = stats.success_interval(cells, rng())
+    assert lo == hi == pytest.approx(cells.mean())
+
+
+def test_the_interval_contains_the_point_estimate_and_narrows_with_seeds():
+    draw = np.random.default_rng(1)
+    few, many = draw.uniform(0.5, 1.0, (3, 10)), draw.uniform(0.5, 1.0, (30, 10))
+    for cells in (few, many):
+        lo, hi = stats.success_interval(cells, rng())
+        assert lo <= cells.mean() <= hi
+    assert np.diff(stats.success_interval(many, rng())) < np.diff(stats.success_interval(few, rng()))
+
+
+def test_the_bootstrap_resamples_seeds_within_each_environment():
+    index = stats.resample(3, 10, rng(), replicates=500)
+    assert index.shape == (500, 3, 10) and index.min() == 0 and index.max() == 2
+    cells = np.arange(30.0).reshape(3, 10)
+    picked = stats.pick(cells, index)
+    assert np.all(picked % 10 == np.arange(10))               # environment e keeps its column
+    assert (index[:, :, 0] != index[:, :, 1]).any()          # each environment draws its own seeds
+
+
+def test_the_same_key_gives_the_same_intervals_and_another_key_others():
+    cells = np.random.default_rng(2).uniform(0, 1, (3, 10))
+    assert stats.success_interval(cells, stats.generator("reach", "hybrid")) == \
+        stats.success_interval(cells, stats.generator("reach", "hybrid"))
+    assert stats.success_interval(cells, stats.generator("reach", "hybrid")) != \
+        stats.success_interval(cells, stats.generator("reach", "ddpg"))
+
+
+def test_clearly_separated_agents_give_probability_of_improvement_one():
+    hybrid, ddpg = np.full((3, 10), 0.95), np.full((3, 10), 0.40)
+    hybrid[0, :3] = 0.9
+    c = stats.compare(hybrid, ddpg, rng())
+    assert c["p_improvement"] == 1.0 and c["p_improvement_ci"] == [1.0, 1.0]
+    assert c["difference"] == pytest.approx(hybrid.mean() - 0.40)
+    assert c["difference_ci"][0] > 0.5 and c["verdict"] == "hybrid ahead"
+    assert stats.compare(ddpg, hybrid, rng())["verdict"] == "DDPG ahead"
+
+
+def test_identical_agents_give_one_half_and_cannot_tell():
+    cells = np.random.default_rng(3).uniform(0, 1, (3, 10))
+    c = stats.compare(cells, cells.copy(), rng())
+    assert c["p_improvement"] == 0.5 and c["difference"] == 0.0
+    assert c["difference_ci"][0] < 0 < c["difference_ci"][1] and c["verdict"] == "cannot tell"
+    assert c["p_improvement_ci"][0] < 0.5 < c["p_improvement_ci"][1]
+
+
+def test_probability_of_improvement_counts_ties_half_per_environment():
+    a = np.array([[1.0, 0.0], [0.5, 0.0]])                    # seeds x environments
+    b = np.array([[0.5, 0.0], [0.0, 1.0]])
+    # env 0: pairs (1>.5, 1>0, .5=.5, .5>0) = 3.5 / 4; env 1: (0<1? ties 0=0, 0<1, 0=0, 0<1) = 1 / 4
+    assert stats.improvement_probability(a, b) == pytest.approx((3.5 / 4 + 1 / 4) / 2)
+
+
+def test_time_interval_pools_the_successful_trials():
+    sums, counts = np.array([[2.0, 3.0], [2.0, 3.0]]), np.array([[2.0, 3.0], [2.0, 3.0]])
+    assert stats.time_interval(sums, counts, rng()) == [1.0, 1.0]   # every success took 1 s
+    assert stats.time_interval(np.zeros((2, 2)), np.zeros((2, 2)), rng()) is None   # none succeeded
+
+
+def records(success_by_seed_env):
+    return [[[{"success": bool(s), "time": 1.0 if s else None}] for s in env] for env in success_by_seed_env]
+
+
+def test_scores_are_success_over_trials_per_seed_and_environment():
+    recs = [[[{"success": True, "time": 1.0}, {"success": False, "time": None}]] * 2,
+            [[{"success": True, "time": 2.0}] * 2] * 2]
+    np.testing.assert_array_equal(stats.scores(recs), [[0.5, 0.5], [1.0, 1.0]])
+    sums, counts = stats.time_cells(recs)
+    np.testing.assert_array_equal(sums, [[1.0, 1.0], [4.0, 4.0]])
+    np.testing.assert_array_equal(counts, [[1, 1], [2, 2]])
+
+
+def test_the_generalisation_set_is_its_own_and_stays_put():
+    for task in ("reach", "transfer"):
+        configs = GENERALISATION_CONFIGS[task]
+        assert len(configs) == GENERALISATION_SIZE == 100
+        assert not [c for c in configs if c in EVAL_CONFIGS[task] or c in TRAIN_CONFIGS[task]]
+        assert len({str(c) for c in configs}) == len(configs)
+    # pinned: a release that changes the set changes this test
+    assert GENERALISATION_CONFIGS["reach"][0] == {"start": (0.347, 0.667), "box": (-0.233, 0.507, 0.0),
+                                                   "goal": (0.011, 0.066)}
+    assert GENERALISATION_CONFIGS["transfer"][0] == {"box": (-0.089, 0.507, 0.0), "goal": (-0.235, 0.125)}
+    assert sum(map(is_low_start, GENERALISATION_CONFIGS["reach"])) == 22
