@@ -101,6 +101,7 @@ class GantryEnv:
 
     task = None
     obs_dim = act_dim = 0
+    obs_names = ()                # the observation's entries, as the paper names them
     max_episode_steps_default = None
     option_keys = ("start", "box", "goal")
     option_hint = ""

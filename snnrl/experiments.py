@@ -291,6 +291,12 @@ def rollout(envs, actor, options, tally=None):
              "path": np.asarray(path, np.float32)} for info, path in zip(infos, paths)]
 
 
+def trial_rng(task, seed):
+    """The generator of the per-trial jitter of evaluate(task) or, task "chained", of
+    evaluate_chained(): its first draw is the first trial of the first environment."""
+    return np.random.default_rng([seed, len(TASKS) if task == "chained" else TASKS.index(task)])
+
+
 @single_thread()   # the same bits whatever the caller's BLAS pool (snnrl.blas)
 def evaluate(task, actor, trials=None, seed=0, configs=None, tally=None):
     """Every evaluation environment of task x trials, each trial jittered (SPEC §2.9).
@@ -298,7 +304,7 @@ def evaluate(task, actor, trials=None, seed=0, configs=None, tally=None):
     check_choice("task", task, TASKS)
     configs = EVAL_CONFIGS[task] if configs is None else configs
     trials = trials or EVAL_TRIALS[task]
-    rng = np.random.default_rng([seed, TASKS.index(task)])
+    rng = trial_rng(task, seed)
     results = []
     for config in configs:
         envs = [make_env(task) for _ in range(trials)]
@@ -312,7 +318,7 @@ def evaluate_chained(reach_actor, transfer_actor, trials, seed=0, configs=None):
     the reach evaluation environments (each has a goal). Success = the box carried to
     the goal; time = the whole episode's simulated time, grasp included."""
     configs = EVAL_CONFIGS["reach"] if configs is None else configs
-    rng = np.random.default_rng([seed, len(TASKS)])
+    rng = trial_rng("chained", seed)
     results = []
     for config in configs:
         reach_envs = [make_env("reach") for _ in range(trials)]

@@ -149,6 +149,7 @@ class ReachEnv(GantryEnv):
     """Reach the grasp pose over the box (paper §3.1, Eq. 3, Algorithm 1, SPEC §2.4)."""
 
     task, obs_dim, act_dim = "reach", 9, 2
+    obs_names = ("D_x", "Dir_x", "D_y", "Dir_y", "c", "u_x", "u_y", "b_x", "b_y")   # Eq. 3
     max_episode_steps_default = MAX_EPISODE_STEPS["reach"]
 
     def _setup(self, options):
@@ -195,6 +196,7 @@ class TransferEnv(GantryEnv):
     """Carry the grasped box to the goal (paper §3.2, Eq. 4, Algorithm 2, SPEC §2.3)."""
 
     task, obs_dim, act_dim = "transfer", 6, 2
+    obs_names = ("D", "Dir", "u_x", "u_y", "b_x", "b_y")                           # Eq. 4
     max_episode_steps_default = MAX_EPISODE_STEPS["transfer"]
     option_keys = ("box", "goal", "world")
     option_hint = " (transfer starts at the collinear pose over the box: no 'start')"
@@ -254,6 +256,7 @@ class EndToEndEnv(GantryEnv):
     """Reach, grasp and carry in one policy (paper §5.3, Eq. 5, Eq. 6)."""
 
     task, obs_dim, act_dim = "end_to_end", 7, 3
+    obs_names = ("R_dis", "R_dir", "B_dis", "B_dir", "p_x", "p_y", "u")             # Eq. 5
     max_episode_steps_default = MAX_EPISODE_STEPS["end_to_end"]
 
     def _setup(self, options):

@@ -337,17 +337,23 @@ class World:
 
     # -- the scripted grasp (paper §3.2) --
 
-    def grasp(self, max_steps=20, settle_steps=3):
+    def grasp(self, max_steps=20, settle_steps=3, after_step=None):
         """Hold the gantry still and close the fingers (set-point 0: squeeze with the grip
         force) until both contact sensors fire, then settle for settle_steps control
-        steps. Returns True when the box is held at the end."""
+        steps. Returns True when the box is held at the end. `after_step()`, if given,
+        is called after every control step (an episode recording keeps the grasp's)."""
         self.finger_target = 0.0
         for _ in range(max_steps):
-            self.step(0.0, 0.0)
+            self._still_step(after_step)
             if self.holding:
                 break
         else:
             return False
         for _ in range(settle_steps):
-            self.step(0.0, 0.0)
+            self._still_step(after_step)
         return self.holding
+
+    def _still_step(self, after_step):
+        self.step(0.0, 0.0)
+        if after_step is not None:
+            after_step()

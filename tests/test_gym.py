@@ -1,14 +1,26 @@
-"""Tests of the optional Gymnasium adapter (snnrl/gym.py); skipped without gymnasium."""
+"""Tests of the optional Gymnasium adapter (snnrl/gym.py); skipped without gymnasium.
+
+render_mode="human" runs in a child process (pyplot picks its backend once per process):
+under a virtual display, Xvfb from Debian's xvfb package, and with no display at all.
+Without Xvfb (or tkinter) the virtual-display test skips, unless SNNRL_REQUIRE_XVFB=1
+(as .ci/run sets it) turns that skip into a failure.
+"""
 
 import importlib
+import json
+import os
+import shutil
+import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 gymnasium = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
+from gymnasium.utils.passive_env_checker import env_render_passive_checker  # noqa: E402
 
 import snnrl.gym  # noqa: E402
 from snnrl.tasks import MAX_EPISODE_STEPS, make_env  # noqa: E402
@@ -19,10 +31,15 @@ IDS = {"snnrl/Reach-v0": "reach", "snnrl/Transfer-v0": "transfer",
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_check_env_passes_without_warnings(env_id):
+    """The render check makes the env in every declared mode, "human" too, which needs a
+    display: it runs in test_render_human_draws_a_window_under_a_virtual_display."""
     env = gymnasium.make(env_id)
     with warnings.catch_warnings():
         warnings.simplefilter("error")         # gymnasium's checker reports through warnings
-        check_env(env.unwrapped)               # unwrapped: the checker wants the raw env
+        check_env(env.unwrapped, skip_render_check=True)   # unwrapped: the checker wants the raw env
+        rgb = gymnasium.make(env_id, render_mode="rgb_array")
+        rgb.reset(seed=0)
+        env_render_passive_checker(rgb)
     env.close()
 
 
@@ -36,7 +53,7 @@ def test_spaces_and_registered_time_limit(env_id, task):
         assert isinstance(space, gymnasium.spaces.Box)
         assert space.dtype == np.float32 and space.shape == ref.shape
         assert np.all(space.low == -1.0) and np.all(space.high == 1.0)
-    assert env.metadata["render_modes"] == ["rgb_array"] and env.metadata["render_fps"] == 20
+    assert env.metadata["render_modes"] == ["human", "rgb_array"] and env.metadata["render_fps"] == 20
 
 
 def test_import_is_idempotent():
@@ -118,7 +135,94 @@ def test_render_rgb_array():
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
 
 
-@pytest.mark.parametrize("mode", ["human", "ansi", "rgb"])
+@pytest.mark.parametrize("mode", ["ansi", "rgb", "rgb_array_list"])
 def test_bad_render_mode_raises(mode):
     with pytest.raises(ValueError, match="render_mode"):
         snnrl.gym.ReachEnv(render_mode=mode)
+
+
+# ---- render_mode="human" ---------------------------------------------------------------------
+
+HUMAN_EPISODE = """
+import json, warnings, numpy as np, gymnasium, matplotlib, snnrl.gym
+from gymnasium.utils.env_checker import check_env
+from matplotlib.colors import to_rgb
+from snnrl.scene import BOX_COLOUR
+with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    check_env(gymnasium.make("snnrl/Reach-v0").unwrapped)   # with its render check: both modes
+env = gymnasium.make("snnrl/Reach-v0", render_mode="human")
+env.reset(seed=0, options={"start": (0.0, 0.6), "box": (0.1, 0.3, 0.0)})
+for _ in range(5):
+    env.step(np.array([0.5, -0.5], np.float32))
+window = env.unwrapped.window
+rgb = np.asarray(window.fig.canvas.buffer_rgba())[..., :3].astype(int)
+pink = (np.abs(rgb - np.array(to_rgb(BOX_COLOUR)) * 255).max(axis=2) < 10).sum()
+report = {"backend": matplotlib.get_backend(), "mapped": bool(window.fig.canvas.manager.window.winfo_ismapped()),
+          "pink": int(pink), "render": env.render(), "text": window.text.get_text()}
+env.close()
+env.close()                                   # closing twice is harmless
+print(json.dumps(report))
+"""
+
+
+def child(code, display):
+    """Run code in a child Python with DISPLAY=display (None: no display at all)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MPLBACKEND")}
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1]), env.get("PYTHONPATH", "")])
+    if display is not None:
+        env["DISPLAY"] = display
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture
+def virtual_display():
+    """An Xvfb server on a display number it picks itself (-displayfd), stopped by its pid."""
+    missing = [name for name, there in (("Xvfb (apt-get install -y xvfb)", shutil.which("Xvfb")),
+                                        ("tkinter", importlib.util.find_spec("tkinter"))) if not there]
+    if missing:
+        message = f"{' and '.join(missing)} missing: render_mode='human' not tested under a display"
+        if os.environ.get("SNNRL_REQUIRE_XVFB") == "1":
+            pytest.fail(message + " (SNNRL_REQUIRE_XVFB=1)")
+        pytest.skip(message)
+    read, write = os.pipe()
+    server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                              pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    try:
+        with os.fdopen(read) as f:
+            number = f.readline().strip()     # written once the server accepts clients
+        assert number, f"Xvfb did not start (exit status {server.poll()})"
+        yield f":{number}"
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+def test_render_human_draws_a_window_under_a_virtual_display(virtual_display):
+    result = child(HUMAN_EPISODE, virtual_display)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    assert report["backend"].lower() == "tkagg" and report["mapped"]
+    assert report["pink"] > 50                     # the box is drawn in the window
+    assert report["render"] is None and report["text"] == "reach: t = 0.25 s"
+
+
+def test_render_human_without_a_display_says_so_when_made():
+    code = ("import gymnasium, snnrl.gym\n"
+            "try:\n    gymnasium.make('snnrl/Reach-v0', render_mode='human')\n"
+            "except snnrl.gym.NoDisplay as err:\n"
+            "    print(isinstance(err, gymnasium.error.Error), isinstance(err, RuntimeError), err)\n")
+    result = child(code, None)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("True True render_mode=\"human\" cannot open a window here")
+    assert 'render_mode="rgb_array"' in result.stdout and "xvfb-run" in result.stdout
+
+
+def test_no_pyplot_unless_human():
+    code = ("import sys, gymnasium, numpy as np, snnrl.gym\n"
+            "env = gymnasium.make('snnrl/Reach-v0', render_mode='rgb_array')\n"
+            "env.reset(seed=0)\nenv.step(np.zeros(2, np.float32))\nenv.render()\n"
+            "print('matplotlib.pyplot' in sys.modules)\n")
+    result = child(code, None)
+    assert result.returncode == 0 and result.stdout.strip() == "False", result.stderr

@@ -151,6 +151,30 @@ def test_render_and_draw():
     draw_world(fig.add_subplot(), w, goal=(0.2, 0.4), path=[(0, 0.6), (0.1, 0.5)])
 
 
+def test_moving_a_drawn_frame_draws_what_a_fresh_drawing_does():
+    """The animations move one drawing's artists from frame to frame (scene.move_frame)."""
+    from snnrl.scene import draw_frame, move_frame, render_figure, world_frame
+    w = W.World((0.1, 0.5), (-0.1, 0.2, 0.3))
+    before, path = world_frame(w), [w.grasp_xy]
+    for _ in range(5):
+        w.step(-0.6, -0.4)
+        path.append(w.grasp_xy)
+    after = world_frame(w)
+
+    def moved(ax):
+        move_frame(draw_frame(ax, before, goal=(0.2, 0.4), path=path[:1]), after, path)
+    fresh = render_figure(lambda ax: draw_frame(ax, after, goal=(0.2, 0.4), path=path))
+    np.testing.assert_array_equal(render_figure(moved), fresh)
+    assert not np.array_equal(render_figure(lambda ax: draw_frame(ax, before, goal=(0.2, 0.4))), fresh)
+
+
+def test_grasp_reports_each_control_step():
+    w = W.World((0.0, 0.3), (0.0, 0.3, 0.0))
+    times = []
+    assert w.grasp(after_step=lambda: times.append(w.time))
+    assert len(times) >= 4 and np.allclose(np.diff(times), W.CONTROL_DT)
+
+
 def test_strip_of_a_scripted_episode(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
     import world_strip
