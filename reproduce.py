@@ -143,6 +143,19 @@ def write_figures(grouped, out):
     return figures
 
 
+def write_views(out, only, seed):
+    """The spike raster and the episode GIFs of seed's best checkpoints (snnrl.animate)."""
+    from snnrl.animate import write_views
+    from snnrl.experiments import AGENTS
+    trained = [t for t in ("reach", "transfer") if t in only or "chained" in only]
+    files = []
+    for agent in AGENTS:
+        paths = [out / "checkpoints" / f"{t}-{agent}-seed{seed}.npz" if t in trained else None
+                 for t in ("reach", "transfer")]
+        files += write_views(out, *paths, agent=agent)
+    return files
+
+
 def export_nir(out):
     """The hybrid checkpoints as NIR graphs in out/nir/ (SPEC §12), or, without the optional
     `nir` package, the line that says how to get it."""
@@ -271,7 +284,7 @@ def write_outputs(args, argv, protocol, out, seeds, runs, redone, speed, started
             grouped.setdefault((f"{task}_plain", PLAIN_VARIANTS[label]), []).append(run)
         elif kind == "chained" or (task in args.only and label in AGENTS):
             grouped.setdefault((task or "chained", label), []).append(run)
-    figures = write_figures(grouped, out)
+    figures = write_figures(grouped, out) + write_views(out, args.only, seeds[0])
     nir_files = export_nir(out)
     command = ("python reproduce.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     config = {"command": command, "quick": args.quick, "seeds": seeds, "only": list(args.only),

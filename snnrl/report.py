@@ -246,6 +246,19 @@ def nir_section(nir):
             "by step; the action is tanh of the output summed over T (README, \"Neuromorphic export\").", ""]
 
 
+def views_section(figures):
+    """The spike raster shown, the episode animations linked (snnrl.animate)."""
+    names = [os.path.basename(f) for f in figures]
+    gifs = [n for n in names if n.endswith(".gif")]
+    if not gifs and "fig_spikes.png" not in names:
+        return []
+    return ["## The agent and its spikes", "",
+            *(["![The hybrid actor's spikes over one evaluation episode of reach](fig_spikes.png)", ""]
+              if "fig_spikes.png" in names else []),
+            "One evaluation trial of seed 0's best checkpoints, the scene beside the actor's spikes "
+            "and actions: " + ", ".join(f"[{n}]({n})" for n in gifs) + ".", ""]
+
+
 def timing_text(metrics):
     """Wall time, the machine's speed, the normalised minutes against the budget (SPEC §8)."""
     text = f"{metrics['wall_s'] / 60:.1f} min of wall time"
@@ -286,6 +299,7 @@ def write_report(path, metrics, figures, command):
         "## Configuration", "",
         reproducibility_text(cfg.get("blas")), "",
         "```json", json.dumps(cfg, indent=1), "```", "",
+        *views_section(figures),
         "## Figures", "",
         *[f"- `{os.path.basename(f)}`" for f in figures], ""])
     write_atomic(path, text)
