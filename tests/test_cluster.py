@@ -12,8 +12,8 @@ import time
 import numpy as np
 import pytest
 
+from runs import REACH, ROOT, metrics_of, reproduce, with_jobs
 from test_faults import alive, read_until
-from test_reproduce import ROOT, TINY, reproduce, without_wall_clock
 
 try:
     import distributed  # noqa: F401
@@ -23,22 +23,16 @@ except ImportError:
 if not HAVE_DASK and os.environ.get("SNNRL_REQUIRE_DASK"):
     raise ImportError('SNNRL_REQUIRE_DASK is set but dask is missing: pip install -e ".[cluster]"')
 needs_dask = pytest.mark.skipif(not HAVE_DASK, reason='needs the extra "cluster": pip install -e ".[cluster]"')
-DASK = [*TINY[:-1], "2", "--dask", "local"]      # two local Dask workers
+DASK = [*with_jobs(REACH, 2), "--dask", "local"]      # two local Dask workers
 
 
 @pytest.fixture(scope="module")
-def local_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("local")
-    done = reproduce(*TINY, "--out", str(out))
-    assert done.returncode == 0, done.stderr[-3000:]
-    return out
+def local_run(reach_run):
+    return reach_run[0]
 
 
 def comparable(out):
-    metrics = without_wall_clock(json.loads((out / "metrics.json").read_text()))
-    for key in ("jobs", "blas", "dask"):
-        metrics["config"].pop(key)
-    return metrics
+    return metrics_of(out, drop=("jobs", "blas", "dask"))
 
 
 def arrays_of(out):
@@ -82,16 +76,15 @@ def test_a_worker_killed_mid_training_costs_only_a_restart_of_its_job(local_run,
     proc = subprocess.Popen([sys.executable, str(ROOT / "reproduce.py"), *DASK, "--out", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     try:
-        lines = read_until(proc, "[dask] [training end_to_end hybrid seed 0] started on worker")
+        lines = read_until(proc, "[dask] [training reach hybrid seed 0] started on worker")
         pid = int(lines[-1].rsplit("pid ", 1)[1].rstrip(")\n"))
-        time.sleep(1.0)                                    # into the training
-        os.kill(pid, 9)
+        os.kill(pid, 9)                                    # the training has just begun
         rest, _ = proc.communicate(timeout=300)
     finally:
         proc.kill()
     assert proc.returncode == 0, rest[-3000:]
     assert not alive(pid)
-    assert "[dask] [training end_to_end hybrid seed 0] started again on" in rest
+    assert "[dask] [training reach hybrid seed 0] started again on" in rest
     assert "the worker it ran on was lost" in rest
     assert comparable(tmp_path) == comparable(local_run)
 
@@ -99,7 +92,7 @@ def test_a_worker_killed_mid_training_costs_only_a_restart_of_its_job(local_run,
 @needs_dask
 def test_an_unreachable_scheduler_fails_fast_and_clearly(tmp_path):
     start = time.time()
-    done = reproduce(*TINY[:-2], "--dask", "tcp://127.0.0.1:1", "--out", str(tmp_path))
+    done = reproduce(*REACH, "--dask", "tcp://127.0.0.1:1", "--out", str(tmp_path))
     assert done.returncode == 2 and time.time() - start < 30
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in done.stderr
     assert not (tmp_path / "checkpoints").exists()
@@ -109,7 +102,7 @@ def test_dask_without_the_extra_says_which_extra_to_install(tmp_path):
     blocker = tmp_path / "block"
     blocker.mkdir()
     (blocker / "distributed.py").write_text("raise ImportError('blocked for the test')\n")
-    done = subprocess.run([sys.executable, str(ROOT / "reproduce.py"), *TINY, "--dask", "local",
+    done = subprocess.run([sys.executable, str(ROOT / "reproduce.py"), *REACH, "--dask", "local",
                            "--out", str(tmp_path / "out")], capture_output=True, text=True, cwd=ROOT,
                           timeout=120, env={**os.environ, "PYTHONPATH": str(blocker)})
     assert done.returncode == 2

@@ -15,27 +15,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from runs import REACH, ROOT, metrics_of, reproduce, with_jobs
 from snnrl.files import FolderLock, UnreadableFile, read_npz, save_npz, write_atomic
-from test_reproduce import ROOT, TINY, reproduce, without_wall_clock
 
 linux_only = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
 
 
 @pytest.fixture(scope="module")
-def clean_run(tmp_path_factory):
-    """An undamaged, uninterrupted tiny run: the numbers every other run must give."""
-    out = tmp_path_factory.mktemp("clean")
-    done = reproduce(*TINY, "--out", str(out))
-    assert done.returncode == 0, done.stderr[-3000:]
-    return out, without_wall_clock(json.loads((out / "metrics.json").read_text()))
+def clean_run(reach_run):
+    """The undamaged, uninterrupted run: the numbers every other run must give."""
+    return reach_run[0], metrics_of(reach_run[0])
 
 
 def copy_run(src, dst):
     subprocess.run(["cp", "-r", f"{src}/.", str(dst)], check=True)
-
-
-def metrics_of(out):
-    return without_wall_clock(json.loads((Path(out) / "metrics.json").read_text()))
 
 
 # ---- the one reader --------------------------------------------------------------------
@@ -93,7 +86,7 @@ def test_a_run_whose_write_fails_stops_with_the_path_and_the_reason(clean_run, t
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
     monkeypatch.setattr("snnrl.files.os.fsync", full_disk)
     with pytest.raises(SystemExit) as stop:
-        R.main([*TINY, "--out", str(tmp_path)])
+        R.main([*REACH, "--out", str(tmp_path)])
     assert "could not write" in str(stop.value) and "No space left on device" in str(stop.value)
     assert str(tmp_path) in str(stop.value)
     after = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
@@ -104,7 +97,7 @@ def test_a_run_whose_write_fails_stops_with_the_path_and_the_reason(clean_run, t
 
 @pytest.mark.parametrize("name, damage", [
     ("checkpoints/reach-hybrid-seed0.npz", lambda p: p.write_bytes(p.read_bytes()[:1000])),
-    ("checkpoints/transfer-ddpg-seed0.npz", lambda p: p.write_bytes(b"")),
+    ("checkpoints/reach-ddpg-plain-seed0.npz", lambda p: p.write_bytes(b"")),
     ("evals/reach-ddpg-seed0.npz", lambda p: p.write_bytes(os.urandom(3000))),
 ])
 def test_a_damaged_file_is_kept_aside_and_only_its_job_is_redone(clean_run, tmp_path, name, damage):
@@ -113,12 +106,12 @@ def test_a_damaged_file_is_kept_aside_and_only_its_job_is_redone(clean_run, tmp_
     target = tmp_path / name
     damage(target)
     damaged = target.read_bytes()
-    done = reproduce(*TINY, "--out", str(tmp_path))
+    done = reproduce(*REACH, "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr[-3000:]
     aside = target.with_name(target.name + ".damaged")
     assert aside.read_bytes() == damaged                       # kept, not deleted or overwritten
     assert f"kept as {aside.name}" in done.stdout
-    task, label = target.stem.split("-")[:2]
+    task, label = target.stem.rsplit("-seed", 1)[0].split("-", 1)
     trained = [line for line in done.stdout.splitlines() if "] episode " in line]
     assert trained == ([line for line in trained if line.startswith(f"[{task} {label} seed 0]")]
                        if "checkpoints" in name else [])   # only the damaged training is redone
@@ -153,8 +146,8 @@ def alive(pid):
 
 
 def start_run(out, *extra):
-    return subprocess.Popen([sys.executable, str(ROOT / "reproduce.py"), "--quick", "--episodes", "1",
-                             "--trials", "1", "--jobs", "2", "--out", str(out), *extra],
+    return subprocess.Popen([sys.executable, str(ROOT / "reproduce.py"), *with_jobs(REACH, 2),
+                             "--out", str(out), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
 
 
@@ -189,7 +182,7 @@ def test_a_run_killed_with_sigkill_leaves_no_process_and_resumes_to_the_same_met
     proc.kill()
     proc.wait(10)
     assert gone_within(workers) == []               # none left holding memory
-    done = reproduce(*TINY, "--out", str(tmp_path))
+    done = reproduce(*REACH, "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr[-3000:]
     assert "reusing" in done.stdout and metrics_of(tmp_path) == clean_run[1]
 
@@ -205,7 +198,7 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_it_finished(clean_run, tmp_
     assert "[run] interrupted" in rest and "Traceback" not in rest
     assert gone_within(workers) == []
     assert list((tmp_path / "checkpoints").glob("*.npz"))        # what it had finished is kept
-    done = reproduce(*TINY, "--out", str(tmp_path))
+    done = reproduce(*REACH, "--out", str(tmp_path))
     assert done.returncode == 0 and metrics_of(tmp_path) == clean_run[1]
 
 
@@ -215,7 +208,7 @@ def test_a_second_run_into_the_same_folder_refuses_naming_the_first(tmp_path):
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
         (tmp_path / ".lock").write_text(f"{holder.pid}\n")
-        done = reproduce(*TINY, "--out", str(tmp_path))
+        done = reproduce(*REACH, "--out", str(tmp_path))
         assert done.returncode != 0
         assert f"another run (pid {holder.pid}) is writing to {tmp_path}" in done.stderr
         assert not (tmp_path / "checkpoints").exists()
@@ -229,7 +222,7 @@ def test_a_stale_lock_is_taken_over(clean_run, tmp_path):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     (tmp_path / ".lock").write_text(f"{dead.pid}\n")
-    done = reproduce(*TINY, "--out", str(tmp_path))
+    done = reproduce(*REACH, "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr[-3000:]
     assert not (tmp_path / ".lock").exists() and metrics_of(tmp_path) == clean_run[1]
 

@@ -10,38 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from runs import REACH, ROOT, TINY, metrics_of, reproduce, with_jobs, without_wall_clock
+
 FIGURES = ["fig3_elliptical.png", "fig5_reach_success.png", "fig6_reach_time.png",
            "fig7_reach_heatmaps.png", "fig8_transfer_success.png", "fig9_transfer_time.png",
-           "fig10_transfer_heatmaps.png", "fig11_end_to_end.png", "training_curves.png"]
-TINY = ["--quick", "--episodes", "1", "--trials", "1", "--jobs", "1"]
-
-
-def reproduce(*args):
-    return subprocess.run([sys.executable, str(ROOT / "reproduce.py"), *args],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
-
-
-def without_wall_clock(metrics):
-    """metrics.json without what depends on the clock and the command line."""
-    metrics = json.loads(json.dumps(metrics))
-    for key in ("wall_s", "normalised_minutes", "budget_minutes"):
-        metrics.pop(key)
-    assert metrics.pop("machine_speed") > 0
-    metrics["config"].pop("command")
-    for key, entries in metrics.items():
-        for entry in entries.values() if isinstance(entries, dict) else ():
-            if isinstance(entry, dict) and "training" in entry:
-                entry["training"].pop("wall_s")
-    return metrics
+           "fig10_transfer_heatmaps.png", "fig11_end_to_end.png", "training_curves.png", "fig_spikes.png",
+           *[f"episode_{task}_{agent}.gif" for task in ("reach", "transfer", "chained") for agent in ("hybrid", "ddpg")]]
 
 
 @pytest.fixture(scope="module")
-def first_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    done = reproduce(*TINY, "--out", str(out))
-    assert done.returncode == 0, done.stderr[-3000:]
-    return out, done.stdout
+def first_run(tiny_run):
+    return tiny_run
 
 
 def test_every_output_is_written(first_run):
@@ -229,19 +208,13 @@ def test_the_readme_results_section_is_written_only_when_its_tables_change(tmp_p
     assert R.update_readme(plain, "tables") == "no markers" and plain.read_text() == "no markers here\n"
 
 
-def test_the_same_metrics_whatever_jobs_and_the_callers_blas_threads(first_run, tmp_path):
-    """--jobs 1 (first_run) against --jobs 2 with OPENBLAS_NUM_THREADS=2 exported."""
+def test_the_same_metrics_whatever_jobs_and_the_callers_blas_threads(reach_run, tmp_path):
+    """--jobs 1 (reach_run) against --jobs 2 with OPENBLAS_NUM_THREADS=2 exported."""
     import os
-    assert TINY[-2:] == ["--jobs", "1"]
-    args = [*TINY[:-1], "2"]
-    done = subprocess.run([sys.executable, str(ROOT / "reproduce.py"), *args, "--out", str(tmp_path)],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300,
-                          env={**os.environ, "OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"})
+    done = reproduce(*with_jobs(REACH, 2), "--out", str(tmp_path),
+                     env={**os.environ, "OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"})
     assert done.returncode == 0, done.stderr[-3000:]
-    first = json.loads((first_run[0] / "metrics.json").read_text())
-    second = json.loads((tmp_path / "metrics.json").read_text())
+    first, second = (json.loads((out / "metrics.json").read_text()) for out in (reach_run[0], tmp_path))
     assert (first["config"]["jobs"], second["config"]["jobs"]) == (1, 2)
     assert second["config"]["blas"]["threads"] in (1, None)
-    for m in (first, second):
-        m["config"].pop("jobs")
-    assert without_wall_clock(first) == without_wall_clock(second)
+    assert metrics_of(reach_run[0], drop=["jobs"]) == metrics_of(tmp_path, drop=["jobs"])
