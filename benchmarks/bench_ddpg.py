@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from snnrl.blas import single_thread
 from snnrl.experiments import Protocol, make_agent
 from snnrl.tasks import make_env
 
@@ -18,7 +19,7 @@ def fill(agent, env, n, rng):
     for _ in range(n):
         action = rng.uniform(-1, 1, env.act_dim).astype(np.float32)
         next_obs, reward, terminated, truncated, _ = env.step(action)
-        agent.buffer.add(obs, action, reward, next_obs, terminated, agent.config.gamma)
+        agent.buffer.add(obs, action, reward, next_obs, terminated)
         obs = env.reset()[0] if terminated or truncated else next_obs
 
 
@@ -45,6 +46,7 @@ def time_training(agent, env, steps):
     return steps / (time.perf_counter() - start)
 
 
+@single_thread()   # as train() runs: one BLAS thread
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=200)
