@@ -17,7 +17,7 @@ import numpy as np
 from snnrl.autograd import Tensor, no_grad
 from snnrl.files import read_npz, save_npz
 from snnrl.nets import MLP
-from snnrl.optim import Adam
+from snnrl.optim import Adam, flatten
 from snnrl.settings import at_least, check_fields, fraction, positive_int, whole, widths
 
 # The four options that make TD3 of DDPG, switched off (`DDPGConfig.plain()`).
@@ -131,10 +131,13 @@ class ReplayBuffer:
 
 
 def soft_update(target, source, tau):
-    """theta' <- tau theta + (1 - tau) theta' (Lillicrap et al. 2015, Algorithm 1)."""
-    for t, s in zip(target.parameters(), source.parameters()):
-        t.data *= 1.0 - tau
-        t.data += tau * s.data
+    """theta' <- tau theta + (1 - tau) theta' (Lillicrap et al. 2015, Algorithm 1), for two
+    networks or for two flat buffers of the same layout (optim.flatten: one call for all)."""
+    pairs = [(target, source)] if isinstance(target, np.ndarray) else \
+        [(t.data, s.data) for t, s in zip(target.parameters(), source.parameters())]
+    for t, s in pairs:
+        t *= 1.0 - tau
+        t += tau * s
 
 
 def _set_requires_grad(params, flag):
@@ -162,6 +165,9 @@ class DDPG:
         self.target_critics = copy.deepcopy(self.critics)
         self.actor_opt = Adam(actor.parameters(), lr=cfg.actor_lr)
         self.critic_opts = [Adam(c.parameters(), lr=cfg.critic_lr) for c in self.critics]
+        # (target, source) flat buffers, laid out alike: a soft update is one pass each
+        self.soft_pairs = [(flatten(self.target_actor.parameters()), self.actor_opt.flat)] + [
+            (flatten(t.parameters()), opt.flat) for t, opt in zip(self.target_critics, self.critic_opts)]
         self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size)
         self.steps, self.updates = 0, 0
         self.noise_state = np.zeros(self.act_dim)   # the AR(1) noise of this episode
@@ -235,9 +241,8 @@ class DDPG:
         self.updates += 1
         if self.updates % cfg.policy_delay == 0:
             losses["actor"] = self._actor_step(obs)
-            soft_update(self.target_actor, self.actor, cfg.tau)
-            for target_critic, critic in zip(self.target_critics, self.critics):
-                soft_update(target_critic, critic, cfg.tau)
+            for target, source in self.soft_pairs:
+                soft_update(target, source, cfg.tau)
         return losses
 
     def _actor_step(self, obs):

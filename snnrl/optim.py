@@ -1,6 +1,36 @@
-"""Adam (Kingma & Ba 2015, Algorithm 1) with bias correction, in place on the parameters."""
+"""Adam (Kingma & Ba 2015, Algorithm 1) with bias correction, in place on the parameters.
+
+The parameters live in one flat buffer (`flatten`: each tensor's .data becomes a view into
+it), so one step is one set of numpy calls for all of them rather than one per tensor: a
+critic has 6 tensors, and a step's ~12 calls per tensor cost as much as their arithmetic.
+"""
 
 import numpy as np
+
+
+def flatten(params):
+    """One contiguous buffer holding the values of `params`; each tensor's .data becomes a
+    view into it (its values unchanged), so an elementwise update of all of them is one call."""
+    dtypes = {p.dtype for p in params}
+    if len(dtypes) != 1:
+        raise ValueError(f"flatten needs parameters of one dtype, got {sorted(map(str, dtypes))}")
+    flat = np.empty(sum(p.data.size for p in params), dtypes.pop())
+    offset = 0
+    for p in params:
+        view = flat[offset:offset + p.data.size].reshape(p.shape)
+        view[...] = p.data
+        p.data = view
+        offset += p.data.size
+    return flat
+
+
+def views(flat, params):
+    """Views into `flat` shaped like each of `params`, in the same layout as flatten()'s."""
+    out, offset = [], 0
+    for p in params:
+        out.append(flat[offset:offset + p.data.size].reshape(p.shape))
+        offset += p.data.size
+    return out
 
 
 class Adam:
@@ -9,37 +39,50 @@ class Adam:
         self.lr = float(lr)
         self.beta1, self.beta2 = float(betas[0]), float(betas[1])
         self.eps = float(eps)
-        self.m = [np.zeros_like(p.data) for p in self.params]  # first-moment estimates
-        self.v = [np.zeros_like(p.data) for p in self.params]  # second-moment estimates
+        self.flat = flatten(self.params)     # the parameters' values, one buffer
+        self.grad = np.zeros_like(self.flat)  # their gradients, gathered before a step
+        self.m = np.zeros_like(self.flat)     # first-moment estimates
+        self.v = np.zeros_like(self.flat)     # second-moment estimates
         self.t = 0
-        # scratch arrays, one pair per parameter: step() allocates nothing (a hot path)
-        self.scratch = [(np.empty_like(p.data), np.empty_like(p.data)) for p in self.params]
+        # scratch arrays: step() allocates nothing (a hot path)
+        self.scratch = (np.empty_like(self.flat), np.empty_like(self.flat))
+        self.parts = [views(a, self.params) for a in (self.grad, self.m, self.v) + self.scratch]
 
     def zero_grad(self):
         for p in self.params:
             p.grad = None
 
     def step(self):
-        """One update of every parameter that has a gradient, Algorithm 1's formulas (in the
-        comments) written with out= into the scratch arrays, so nothing is allocated."""
+        """One update of every parameter that has a gradient. With all gradients present
+        (always, in DDPG) that is one pass over the flat buffer; a parameter without one is
+        left as it is, moments included, so then the pass runs tensor by tensor."""
         self.t += 1
+        grads = [p.grad for p in self.params]
+        if all(g is not None for g in grads):
+            for view, g in zip(self.parts[0], grads):
+                view[...] = g
+            self._update(self.flat, self.grad, self.m, self.v, *self.scratch)
+            return
+        for p, g, m, v, a, b in zip(self.params, grads, *self.parts[1:]):
+            if g is not None:
+                self._update(p.data, g, m, v, a, b)
+
+    def _update(self, theta, g, m, v, a, b):
+        """Algorithm 1's formulas (in the comments) written with out= into the scratch
+        arrays a and b, so nothing is allocated."""
         b1, b2 = self.beta1, self.beta2
         c1, c2 = 1.0 - b1 ** self.t, 1.0 - b2 ** self.t  # bias corrections
-        for p, m, v, (a, b) in zip(self.params, self.m, self.v, self.scratch):
-            if p.grad is None:
-                continue
-            g = p.grad
-            np.multiply(g, 1 - b1, out=a)
-            m *= b1
-            m += a                              # m_t = b1 m_{t-1} + (1 - b1) g_t
-            np.multiply(g, 1 - b2, out=a)
-            a *= g
-            v *= b2
-            v += a                              # v_t = b2 v_{t-1} + (1 - b2) g_t^2
-            np.divide(v, c2, out=a)             # v^_t = v_t / (1 - b2^t)
-            np.sqrt(a, out=a)
-            a += self.eps                       # sqrt(v^_t) + eps
-            np.divide(m, c1, out=b)             # m^_t = m_t / (1 - b1^t)
-            b *= self.lr
-            b /= a
-            p.data -= b                         # theta_t = theta_{t-1} - lr m^_t / (sqrt(v^_t) + eps)
+        np.multiply(g, 1 - b1, out=a)
+        m *= b1
+        m += a                              # m_t = b1 m_{t-1} + (1 - b1) g_t
+        np.multiply(g, 1 - b2, out=a)
+        a *= g
+        v *= b2
+        v += a                              # v_t = b2 v_{t-1} + (1 - b2) g_t^2
+        np.divide(v, c2, out=a)             # v^_t = v_t / (1 - b2^t)
+        np.sqrt(a, out=a)
+        a += self.eps                       # sqrt(v^_t) + eps
+        np.divide(m, c1, out=b)             # m^_t = m_t / (1 - b1^t)
+        b *= self.lr
+        b /= a
+        theta -= b                          # theta_t = theta_{t-1} - lr m^_t / (sqrt(v^_t) + eps)

@@ -92,6 +92,49 @@ def test_adam_keeps_float32():
     assert p.data.dtype == np.float32
 
 
+def reference_adam(params, grads, steps, lr=1e-3, b1=0.9, b2=0.999, eps=1e-8):
+    """Algorithm 1 tensor by tensor, the operations in optim.Adam's order (float32)."""
+    params = [p.copy() for p in params]
+    m, v = [np.zeros_like(p) for p in params], [np.zeros_like(p) for p in params]
+    for t in range(1, steps + 1):
+        for p, g, mi, vi in zip(params, grads[t - 1], m, v):
+            mi *= b1
+            mi += g * (1 - b1)
+            vi *= b2
+            vi += g * (1 - b2) * g
+            p -= (mi / (1.0 - b1 ** t)) * lr / (np.sqrt(vi / (1.0 - b2 ** t)) + eps)
+    return params
+
+
+def test_adam_over_one_flat_buffer_is_bit_for_bit_the_per_tensor_formula():
+    rng = np.random.default_rng(0)
+    shapes = [(11, 7), (7,), (7, 5), (5,), (5, 1), (1,)]
+    tensors = [Tensor(rng.standard_normal(s).astype(np.float32), requires_grad=True) for s in shapes]
+    start = [t.data.copy() for t in tensors]
+    grads = [[rng.standard_normal(s).astype(np.float32) for s in shapes] for _ in range(5)]
+    opt = Adam(tensors, lr=1e-3)
+    assert all(np.shares_memory(t.data, opt.flat) for t in tensors)   # views into one buffer
+    for step in grads:
+        for t, g in zip(tensors, step):
+            t.grad = g
+        opt.step()
+    for t, expected in zip(tensors, reference_adam(start, grads, 5)):
+        np.testing.assert_array_equal(t.data, expected)
+
+
+def test_adam_leaves_a_parameter_without_gradient_and_its_moments_alone():
+    a, b = Tensor(np.ones(3, np.float32), True), Tensor(np.ones(2, np.float32), True)
+    opt = Adam([a, b], lr=0.1)
+    a.grad, b.grad = np.ones(3, np.float32), None
+    opt.step()
+    np.testing.assert_array_equal(b.data, 1.0)
+    assert a.data[0] < 1.0 and not opt.v[3:].any()
+    a.grad, b.grad = None, np.ones(2, np.float32)
+    opt.step()                              # b's first step, at t = 2: m^ = m / (1 - b1^2)
+    np.testing.assert_allclose(b.data, 1.0 - 0.1 * (0.1 / 0.19) / (np.sqrt(0.001 / (1 - 0.999 ** 2)) + 1e-8),
+                               rtol=1e-6)
+
+
 def test_mlp_fits_regression():
     rng = np.random.default_rng(0)
     x = rng.uniform(-1, 1, (256, 2)).astype(np.float32)
