@@ -3,7 +3,7 @@ import pytest
 from gradcheck import check_grad
 
 from snnrl.autograd import Tensor
-from snnrl.nets import MLP, Linear
+from snnrl.nets import MLP, Linear, relu_mlp
 from snnrl.optim import Adam
 
 
@@ -24,6 +24,43 @@ def test_mlp_gradients_float64():
     check_grad(forward, np.random.default_rng(2).standard_normal((4, 3)), w0, b0, w1, b1)
     x = np.random.default_rng(2).standard_normal((4, 3))
     np.testing.assert_allclose(net(x).data, forward(*map(Tensor, (x, w0, b0, w1, b1))).data)
+
+
+def fused_and_composed(sizes, out_activation, x_grad, frozen=False, seed=0):
+    """Forward and every gradient of the same MLP run fused and composed (float32)."""
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((9, sizes[0])).astype(np.float32)
+    w = rng.standard_normal((9, sizes[-1])).astype(np.float32)
+    runs = []
+    for fused in (True, False):
+        net = MLP(sizes, "relu", out_activation, rng=np.random.default_rng(seed + 1), fused=fused)
+        for p in net.parameters():
+            p.requires_grad = not frozen
+        inp = Tensor(x, requires_grad=x_grad)
+        out = net(inp)
+        (out * Tensor(w)).sum().backward()
+        runs.append([out.data, net.preactivation.data, inp.grad] + [p.grad for p in net.parameters()])
+    return runs
+
+
+@pytest.mark.parametrize("sizes, out_activation, x_grad, frozen", [
+    ((11, 16, 8, 1), None, False, False),     # a critic's step
+    ((11, 16, 8, 1), None, True, True),       # the critic in the actor's step: dL/da only
+    ((9, 16, 8, 2), "tanh", False, False),    # the deep actor
+])
+def test_fused_mlp_is_bit_for_bit_the_composed_network(sizes, out_activation, x_grad, frozen):
+    fused, composed = fused_and_composed(sizes, out_activation, x_grad, frozen)
+    for k, (a, b) in enumerate(zip(fused, composed)):
+        assert (a is None) == (b is None), k
+        if a is not None:
+            np.testing.assert_array_equal(a, b, err_msg=f"array {k}")
+
+
+def test_fused_mlp_gradients_float64():
+    rng = np.random.default_rng(3)
+    shapes = [(4, 6), (6,), (6, 5), (5,), (5, 1), (1,)]
+    params = [rng.standard_normal(s) for s in shapes]
+    check_grad(lambda x, *p: relu_mlp(x, list(p)), rng.standard_normal((7, 4)), *params)
 
 
 def test_mlp_concatenates_several_inputs():
