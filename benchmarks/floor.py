@@ -16,7 +16,9 @@ The floor is the sum of those products' times, each the best of --repeats runs o
 np.matmul at its shape and layout (a dW is x^T g, a dX is g W^T, as the code runs them);
 a product with an inner size of 1 (the critic's last dX, an outer product) is timed as
 the broadcast multiply it is. Everything else an update does (LIF passes, Adam, Python)
-is what the ratio "update time / FLOP floor" measures.
+is what the ratio "update time / FLOP floor" measures. The floor and the updates are
+timed in turns, --rounds times, and each is the best of its rounds: a shared machine's
+speed comes and goes.
 """
 
 import argparse
@@ -139,12 +141,16 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=100, help="updates per timing")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     print(f"{'agent':>7} {'MFLOP':>7} {'floor ms':>9} {'GFLOP/s':>8} {'update ms':>10} {'ratio':>6}")
     for kind in ("hybrid", "ddpg"):
         agent, rng = filled_agent("reach", kind)
-        floor, flops = floor_seconds(update_products(agent), args.repeats)
-        seconds = update_seconds(agent, rng, args.updates, args.repeats)
+        products, floor, seconds = update_products(agent), float("inf"), float("inf")
+        for _ in range(args.rounds):
+            this_floor, flops = floor_seconds(products, args.repeats)
+            floor = min(floor, this_floor)
+            seconds = min(seconds, update_seconds(agent, rng, args.updates, args.repeats))
         print(f"{kind:>7} {flops / 1e6:7.1f} {floor * 1e3:9.2f} {flops / floor / 1e9:8.1f} "
               f"{seconds * 1e3:10.2f} {seconds / floor:6.2f}")
     print("ratio: update time / FLOP floor (the products alone at this machine's GEMM rate)")

@@ -4,7 +4,9 @@ one machine: ms per environment step of training, and success by snnrl's own eva
     python benchmarks/peer.py [--steps N] [--trials N] [--seed N]
 
 Both train on snnrl/Reach-v0's training environments (TRAIN_CONFIGS["reach"] in turn,
-jittered, as snnrl.experiments.train does) for the same `--steps` environment steps
+jittered, as snnrl.experiments.train does) for the same `--steps` environment steps,
+in alternating chunks of `--chunk` steps (a shared machine's speed comes and goes: both
+meet it alike)
 (18,835: a full run's reach DDPG seed 0), one thread each (torch.set_num_threads(1), one
 BLAS thread for numpy), with the same sizes and settings: actor and critic 256-256,
 twin critics, batch 128, one gradient step per environment step after 1,000 random
@@ -30,27 +32,31 @@ from snnrl.tasks import make_env
 TASK = "reach"
 
 
-def snnrl_training(steps, seed):
-    """(agent, seconds) of `steps` environment steps of snnrl's DDPG agent."""
-    agent_rng, env_rng, jitter_rng = np.random.default_rng(seed).spawn(3)
-    agent = make_agent(TASK, "ddpg", Protocol(), agent_rng)
-    env = make_env(TASK, seed=int(env_rng.integers(2 ** 31)))
-    configs, episode = TRAIN_CONFIGS[TASK], 0
-    start = time.perf_counter()
-    obs, _ = env.reset(options=jitter(configs[0], jitter_rng))
-    for _ in range(steps):
-        action = agent.act(obs, explore=True)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        agent.observe(obs, action, reward, next_obs, terminated, truncated)
-        obs = next_obs
-        if terminated or truncated:
-            episode += 1
-            obs, _ = env.reset(options=jitter(configs[episode % len(configs)], jitter_rng))
-    return agent, time.perf_counter() - start
+class SnnrlTraining:
+    """snnrl's DDPG agent on the training environments, `run(n)` steps at a time."""
+
+    def __init__(self, seed):
+        agent_rng, env_rng, self.jitter_rng = np.random.default_rng(seed).spawn(3)
+        self.agent = make_agent(TASK, "ddpg", Protocol(), agent_rng)
+        self.env = make_env(TASK, seed=int(env_rng.integers(2 ** 31)))
+        self.episode = 0
+        self.obs, _ = self.env.reset(options=jitter(TRAIN_CONFIGS[TASK][0], self.jitter_rng))
+
+    def run(self, steps):
+        agent, env, configs = self.agent, self.env, TRAIN_CONFIGS[TASK]
+        for _ in range(steps):
+            action = agent.act(self.obs, explore=True)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            agent.observe(self.obs, action, reward, next_obs, terminated, truncated)
+            self.obs = next_obs
+            if terminated or truncated:
+                self.episode += 1
+                self.obs, _ = env.reset(options=jitter(configs[self.episode % len(configs)], self.jitter_rng))
 
 
-def sb3_training(steps, seed):
-    """(model, seconds) of `steps` environment steps of SB3's TD3, None without SB3."""
+def sb3_model(seed):
+    """SB3's TD3 with snnrl's settings, or None without SB3; `.learn(n, reset_num_timesteps=False)`
+    trains n more steps."""
     try:
         import gymnasium
         import torch
@@ -58,7 +64,7 @@ def sb3_training(steps, seed):
         from stable_baselines3.common.noise import ActionNoise
     except ImportError as err:
         print(f"Stable-Baselines3 not available ({err}): pip install torch==2.13.0 stable-baselines3")
-        return None, None
+        return None
     import snnrl.gym  # noqa: F401  (registers snnrl/Reach-v0)
     torch.set_num_threads(1)
     cfg = Protocol().ddpg
@@ -109,9 +115,7 @@ def sb3_training(steps, seed):
                      target_policy_noise=cfg.target_noise, target_noise_clip=cfg.target_noise_clip,
                      action_noise=SnnrlNoise(env.action_space.shape[0], rng), seed=seed,
                      policy_kwargs={"net_arch": {"pi": [256, 256], "qf": [256, 256]}}, device="cpu")
-    start = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    return model, time.perf_counter() - start
+    return model
 
 
 class SB3Actor:
@@ -132,17 +136,29 @@ def main():
     parser.add_argument("--steps", type=int, default=18_835, help="environment steps of training")
     parser.add_argument("--trials", type=int, default=50, help="evaluation trials per environment")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--chunk", type=int, default=1000, help="steps per turn")
     args = parser.parse_args()
     set_threads(1)
-    agent, ours = snnrl_training(args.steps, args.seed)
-    print(f"snnrl DDPG: {ours / args.steps * 1e3:.2f} ms per environment step "
-          f"({agent.updates} updates in {ours:.0f} s)", flush=True)
-    model, theirs = sb3_training(args.steps, args.seed)
+    ours, model = SnnrlTraining(args.seed), sb3_model(args.seed)
+    seconds = {"snnrl": 0.0, "sb3": 0.0}
+    done, turn = 0, 0
+    while done < args.steps:
+        n = min(args.chunk, args.steps - done)
+        sides = [("snnrl", ours.run), ("sb3", lambda k: model.learn(k, reset_num_timesteps=False))]
+        for name, run in (sides if turn % 2 == 0 else sides[::-1]):
+            if name == "sb3" and model is None:
+                continue
+            start = time.perf_counter()
+            run(n)
+            seconds[name] += time.perf_counter() - start
+        done, turn = done + n, turn + 1
+    print(f"snnrl DDPG: {seconds['snnrl'] / args.steps * 1e3:.2f} ms per environment step "
+          f"({ours.agent.updates} updates in {seconds['snnrl']:.0f} s)")
     if model is not None:
-        print(f"SB3 TD3:    {theirs / args.steps * 1e3:.2f} ms per environment step "
-              f"({theirs:.0f} s)", flush=True)
-        print(f"ratio snnrl / SB3: {ours / theirs:.2f}")
-    for name, actor in (("snnrl DDPG", agent.actor), ("SB3 TD3", model and SB3Actor(model))):
+        print(f"SB3 TD3:    {seconds['sb3'] / args.steps * 1e3:.2f} ms per environment step "
+              f"({model.num_timesteps} steps in {seconds['sb3']:.0f} s)")
+        print(f"ratio snnrl / SB3: {seconds['snnrl'] / seconds['sb3']:.2f}")
+    for name, actor in (("snnrl DDPG", ours.agent.actor), ("SB3 TD3", model and SB3Actor(model))):
         if actor is not None:
             s = summarise(evaluate(TASK, actor, args.trials, args.seed))
             print(f"{name}: success {s['success_mean']:.3f} ± {s['success_std']:.3f} "
