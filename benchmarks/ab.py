@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MEASURES = ("hybrid update", "ddpg update", "hybrid act", "ddpg act")
 
 
-def child(updates):
+def child(updates, actions):
     """Runs inside a revision's tree: prints {measure: ms}."""
     import numpy as np
 
@@ -37,7 +37,7 @@ def child(updates):
         agent, env = make_agent("reach", kind, Protocol(), rng), make_env("reach", seed=0)
         obs, _ = env.reset()
         observations = []
-        for _ in range(2000):
+        for _ in range(max(actions, 200)):
             action = rng.uniform(-1, 1, env.act_dim).astype(np.float32)
             next_obs, reward, terminated, truncated, _ = env.step(action)
             agent.buffer.add(obs, action, reward, next_obs, terminated)
@@ -52,9 +52,9 @@ def child(updates):
         out[f"{kind} update"] = (time.perf_counter() - start) / updates * 1e3
         agent.steps = agent.config.warmup_steps   # past warm-up: the actor acts
         start = time.perf_counter()
-        for o in observations[:1000]:
+        for o in observations[:actions]:
             agent.act(o, explore=True)
-        out[f"{kind} act"] = (time.perf_counter() - start) / 1000 * 1e3
+        out[f"{kind} act"] = (time.perf_counter() - start) / actions * 1e3
     print(json.dumps(out))
 
 
@@ -74,10 +74,11 @@ def main():
     parser.add_argument("revs", nargs=2)
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--updates", type=int, default=100)
+    parser.add_argument("--actions", type=int, default=2000, help="actions timed (and transitions stored)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        return child(args.updates)
+        return child(args.updates, args.actions)
     with tempfile.TemporaryDirectory() as folder:
         trees = [export(rev, folder) for rev in args.revs]
         runs = {rev: [] for rev in args.revs}
@@ -85,8 +86,8 @@ def main():
             order = list(zip(args.revs, trees))
             for rev, tree in order if r % 2 == 0 else order[::-1]:
                 env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1"}
-                out = subprocess.run([sys.executable, __file__, "--child", "--updates",
-                                      str(args.updates), *args.revs], env=env, check=True,
+                out = subprocess.run([sys.executable, __file__, "--child", "--updates", str(args.updates),
+                                      "--actions", str(args.actions), *args.revs], env=env, check=True,
                                      capture_output=True, text=True, cwd=tree).stdout
                 runs[rev].append(json.loads(out.splitlines()[-1]))
     print(f"load average {os.getloadavg()[0]:.2f}; {args.rounds} rounds, ms: min / median")

@@ -1,7 +1,7 @@
 """snnrl's classical DDPG agent beside Stable-Baselines3's TD3 (PyTorch), side by side on
 one machine: ms per environment step of training, and success by snnrl's own evaluation.
 
-    python benchmarks/peer.py [--steps N] [--trials N] [--seed N]
+    python benchmarks/peer.py [--steps N] [--chunk N] [--trials N] [--envs N] [--seed N]
 
 Both train on snnrl/Reach-v0's training environments (TRAIN_CONFIGS["reach"] in turn,
 jittered, as snnrl.experiments.train does) for the same `--steps` environment steps,
@@ -25,7 +25,7 @@ import types
 import numpy as np
 
 from snnrl.blas import set_threads
-from snnrl.configs import TRAIN_CONFIGS, jitter
+from snnrl.configs import EVAL_CONFIGS, TRAIN_CONFIGS, jitter
 from snnrl.experiments import Protocol, evaluate, make_agent, summarise
 from snnrl.tasks import make_env
 
@@ -137,6 +137,7 @@ def main():
     parser.add_argument("--trials", type=int, default=50, help="evaluation trials per environment")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--chunk", type=int, default=1000, help="steps per turn")
+    parser.add_argument("--envs", type=int, default=len(EVAL_CONFIGS[TASK]), help="evaluation environments")
     args = parser.parse_args()
     set_threads(1)
     ours, model = SnnrlTraining(args.seed), sb3_model(args.seed)
@@ -160,9 +161,9 @@ def main():
         print(f"ratio snnrl / SB3: {seconds['snnrl'] / seconds['sb3']:.2f}")
     for name, actor in (("snnrl DDPG", ours.agent.actor), ("SB3 TD3", model and SB3Actor(model))):
         if actor is not None:
-            s = summarise(evaluate(TASK, actor, args.trials, args.seed))
+            s = summarise(evaluate(TASK, actor, args.trials, args.seed, EVAL_CONFIGS[TASK][:args.envs]))
             print(f"{name}: success {s['success_mean']:.3f} ± {s['success_std']:.3f} "
-                  f"(snnrl's evaluation, {args.trials} trials x 10 environments)")
+                  f"(snnrl's evaluation, {args.trials} trials x {args.envs} environments)")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """Where a full default run's CPU-seconds go, by part, estimated from short trainings.
 
     python benchmarks/profile_run.py [--metrics PATH] [--results DIR] [--episodes N]
+                                     [--tasks reach,transfer,end_to_end] [--agents hybrid,ddpg]
+                                     [--trials N]
 
 For each (task, agent), one short training (seed 0, the default sizes, `--episodes`
 per training environment, warm-up 200 steps) runs with timers on the parts below; each
@@ -19,7 +21,8 @@ trials, 3 seeds.
     checks        the noise-free checks during training (check_success)
     evaluations   evaluate() on the 10 evaluation environments: the best and the final
                   checkpoint per training, and the chained evaluation per (agent, seed),
-                  timed on 2 environments and scaled; with `--results DIR` (a run's
+                  timed on 2 environments and scaled (`--trials` per environment,
+                  default the protocol's); with `--results DIR` (a run's
                   output folder) its trained seed-0 actors act, else the short
                   trainings' (whose episodes run longer: an upper bound)
     files         writing a checkpoint and an evaluation record (records.save_*)
@@ -152,26 +155,26 @@ def trained_actor(results_dir, task, agent, fallback):
     return experiments.load_actor(task, agent, state, protocol, np.random.default_rng(0))
 
 
-def evaluation_seconds(task, actor, envs=2):
-    """Seconds of one full evaluation (10 environments x the task's trials), from `envs`."""
+def evaluation_seconds(task, actor, trials=None, envs=2):
+    """Seconds of one full evaluation (10 environments x the trials), from `envs`."""
     start = time.perf_counter()
-    experiments.evaluate(task, actor, configs=EVAL_CONFIGS[task][:envs])
+    experiments.evaluate(task, actor, trials, configs=EVAL_CONFIGS[task][:envs])
     return (time.perf_counter() - start) * len(EVAL_CONFIGS[task]) / envs
 
 
-def chained_seconds(reach_actor, transfer_actor, envs=2):
+def chained_seconds(reach_actor, transfer_actor, trials=None, envs=2):
     start = time.perf_counter()
-    experiments.evaluate_chained(reach_actor, transfer_actor, Protocol().chained_trials,
+    experiments.evaluate_chained(reach_actor, transfer_actor, trials or Protocol().chained_trials,
                                  configs=EVAL_CONFIGS["reach"][:envs])
     return (time.perf_counter() - start) * len(EVAL_CONFIGS["reach"]) / envs
 
 
-def file_seconds(result, task):
+def file_seconds(result, task, trials=None):
     """Seconds to write one training checkpoint and one evaluation record set."""
     actor = experiments.load_actor(task, result["agent"], result["best_actor"], Protocol(),
                                    np.random.default_rng(0))
-    evals = experiments.evaluate(task, actor, trials=Protocol().eval_trials[task],
-                                 configs=EVAL_CONFIGS[task][:1]) * len(EVAL_CONFIGS[task])
+    evals = experiments.evaluate(task, actor, trials, configs=EVAL_CONFIGS[task][:1]) \
+        * len(EVAL_CONFIGS[task])
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         records.save_training(Path(folder) / "t.npz", result, Protocol())
@@ -195,11 +198,15 @@ def main():
     parser.add_argument("--metrics", help="a full run's metrics.json (its training counts)")
     parser.add_argument("--results", help="a run's output folder: evaluate its trained actors")
     parser.add_argument("--episodes", type=int, default=4, help="episodes per training environment")
+    parser.add_argument("--tasks", default=",".join(TASKS), help="a part of the run only")
+    parser.add_argument("--agents", default=",".join(AGENTS), help="a part of the run only")
+    parser.add_argument("--trials", type=int, help="evaluation trials per environment")
     args = parser.parse_args()
+    tasks, agents = args.tasks.split(","), args.agents.split(",")
     full, protocol = counts(args.metrics), Protocol()
     table, units, results = defaultdict(float), {}, {}
-    for task in TASKS:
-        for agent in AGENTS:
+    for task in tasks:
+        for agent in agents:
             result, unit = profile_training(task, agent, args.episodes)
             results[task, agent], units[task, agent] = result, unit
             n = full[task, agent]
@@ -221,21 +228,22 @@ def main():
                   f"{products * 1e3:.2f}, LIF {unit['lif'] * 1e3:.2f}, Adam {unit['adam'] * 1e3:.2f}), "
                   f"per step: act {unit['act'] * 1e3:.3f} ms, env {unit['env'] * 1e3:.3f} ms, "
                   f"other {unit['other'] * 1e3:.3f} ms; per check {unit['check']:.2f} s", flush=True)
-    for agent in AGENTS:
-        actors = {task: trained_actor(args.results, task, agent, results[task, agent]) for task in TASKS}
-        for task in TASKS:   # the best and the final checkpoint of every seed
-            table["evaluations"] += 2 * SEEDS * evaluation_seconds(task, actors[task])
-        table["evaluations"] += SEEDS * chained_seconds(actors["reach"], actors["transfer"])
-    for task in TASKS:
-        for agent in AGENTS:
-            checkpoint, record = file_seconds(results[task, agent], task)
+    for agent in agents:
+        actors = {task: trained_actor(args.results, task, agent, results[task, agent]) for task in tasks}
+        for task in tasks:   # the best and the final checkpoint of every seed
+            table["evaluations"] += 2 * SEEDS * evaluation_seconds(task, actors[task], args.trials)
+        if {"reach", "transfer"} <= set(tasks):
+            table["evaluations"] += SEEDS * chained_seconds(actors["reach"], actors["transfer"], args.trials)
+    for task in tasks:
+        for agent in agents:
+            checkpoint, record = file_seconds(results[task, agent], task, args.trials)
             table["files"] += SEEDS * (checkpoint + record)
     total = sum(table[r] for r in ROWS if not r.startswith("  "))
     print(f"\nfull default run, CPU-seconds by part (counts from {args.metrics or 'RECORDED'}; "
           f"evaluations with {'the actors of ' + args.results if args.results else 'the short trainings actors'})")
     print(f"{'part':<26} {'CPU-s':>8} {'share':>6}")
     for row in ROWS:
-        print(f"{row:<26} {table[row]:8.0f} {table[row] / total:6.1%}")
+        print(f"{row:<26} {table[row]:8.1f} {table[row] / total:6.1%}")
     print(f"{'total':<26} {total:8.0f}   on 2 cores: {total / 2 / 60:.1f} min if perfectly shared")
 
 

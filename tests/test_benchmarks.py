@@ -1,0 +1,84 @@
+"""Smoke tests of the benchmark scripts of issue 21 with tiny budgets (STYLE.md 13), and the
+FLOP count of benchmarks/floor.py by hand."""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from snnrl.ddpg import DDPG, DDPGConfig
+from snnrl.nets import MLP
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(script, *args):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args], capture_output=True,
+                          text=True, cwd=ROOT, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_floor_counts_the_products_of_an_update():
+    """An MLP actor 3-4-2 and twin critics 5-6-1, batch 8, policy delay 2."""
+    floor = load("floor")
+    agent = DDPG(MLP((3, 4, 2), "relu", "tanh", rng=np.random.default_rng(0)), 3, 2,
+                 DDPGConfig(critic_hidden=(6,), batch_size=8, buffer_size=8))
+    products = floor.update_products(agent)
+    target = Counter({(8, 3, 4, "x W"): 1, (8, 4, 2, "x W"): 1,               # target actor
+                      (8, 5, 6, "x W"): 2, (8, 6, 1, "x W"): 2})               # target critics
+    critic = Counter({(8, 5, 6, "x W"): 2, (8, 6, 1, "x W"): 2, (5, 8, 6, "x^T g"): 2,
+                      (6, 8, 1, "x^T g"): 2, (8, 1, 6, "g W^T"): 2})            # both critic steps
+    actor = Counter({(8, 5, 6, "x W"): 1, (8, 6, 1, "x W"): 1, (8, 6, 5, "g W^T"): 1,
+                     (8, 1, 6, "g W^T"): 1,                                     # Q(s, mu(s)) to the action
+                     (8, 3, 4, "x W"): 1, (8, 4, 2, "x W"): 1, (3, 8, 4, "x^T g"): 1,
+                     (4, 8, 2, "x^T g"): 1, (8, 2, 4, "g W^T"): 1})            # the actor
+    expected = Counter({k: float(v) for k, v in (target + critic).items()})
+    for k, v in actor.items():
+        expected[k] += v / 2
+    assert products == expected
+
+
+def test_floor_and_budget_run(tmp_path):
+    out = run("floor.py", "--updates", "2", "--repeats", "1", "--rounds", "1")
+    assert "hybrid" in out and "ddpg" in out and "ratio" in out
+    metrics = tmp_path / "metrics.json"
+    metrics.write_text(json.dumps({"wall_s": 1800.0, "machine_speed": 6000.0}))
+    out = run("budget.py", "--metrics", str(metrics))
+    assert "budget: 30 min x 12,000 / S" in out and "30.0 wall min at its S = 6,000: 15.0 normalised" in out
+
+
+def test_digests_of_a_training_repeat():
+    """benchmarks/digest.py's fingerprint: the same seed, the same digests."""
+    digest = load("digest")
+    from snnrl.experiments import train
+    protocol = digest.short_protocol(1)
+    a, b = (digest.fingerprint(train("reach", "ddpg", 0, protocol)) for _ in range(2))
+    assert a == b
+
+
+def test_profile_run_prints_its_table():
+    out = run("profile_run.py", "--tasks", "reach", "--agents", "ddpg", "--episodes", "1", "--trials", "1")
+    for row in ("updates", "matrix products", "LIF passes", "Adam", "acting", "environment",
+                "checks", "evaluations", "files", "total"):
+        assert row in out
+
+
+def test_ab_and_peer_run():
+    out = run("ab.py", "HEAD", "WORK", "--rounds", "1", "--updates", "2", "--actions", "2")
+    assert "hybrid update" in out and "ddpg act" in out
+    out = run("peer.py", "--steps", "40", "--chunk", "20", "--trials", "1", "--envs", "1")
+    assert "snnrl DDPG:" in out and ("ratio snnrl / SB3" in out or "not available" in out)
