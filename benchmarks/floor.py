@@ -22,15 +22,20 @@ speed comes and goes.
 """
 
 import argparse
+import os
+import sys
 import time
 from collections import Counter
 
 import numpy as np
 
-from snnrl.blas import single_thread
-from snnrl.experiments import Protocol, make_agent
-from snnrl.lif import SpikingActor
-from snnrl.tasks import make_env
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_ddpg import fill  # noqa: E402  (benchmarks/bench_ddpg.py: random transitions)
+
+from snnrl.blas import single_thread  # noqa: E402
+from snnrl.experiments import Protocol, make_agent  # noqa: E402
+from snnrl.lif import SpikingActor  # noqa: E402
+from snnrl.tasks import make_env  # noqa: E402
 
 
 def widths(net):
@@ -110,13 +115,8 @@ def floor_seconds(products, repeats=5, rng=None):
 def filled_agent(task, kind, seed=0, steps=2000):
     """An agent of the default protocol with `steps` random transitions in its buffer."""
     rng = np.random.default_rng(seed)
-    agent, env = make_agent(task, kind, Protocol(), rng), make_env(task, seed=seed)
-    obs, _ = env.reset()
-    for _ in range(steps):
-        action = rng.uniform(-1, 1, env.act_dim).astype(np.float32)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        agent.buffer.add(obs, action, reward, next_obs, terminated)
-        obs = env.reset()[0] if terminated or truncated else next_obs
+    agent = make_agent(task, kind, Protocol(), rng)
+    fill(agent, make_env(task, seed=seed), steps, rng)
     return agent, rng
 
 
