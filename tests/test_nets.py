@@ -3,7 +3,7 @@ import pytest
 from gradcheck import check_grad
 
 from snnrl.autograd import Tensor
-from snnrl.nets import MLP, Linear
+from snnrl.nets import MLP, Linear, relu_mlp
 from snnrl.optim import Adam
 
 
@@ -24,6 +24,43 @@ def test_mlp_gradients_float64():
     check_grad(forward, np.random.default_rng(2).standard_normal((4, 3)), w0, b0, w1, b1)
     x = np.random.default_rng(2).standard_normal((4, 3))
     np.testing.assert_allclose(net(x).data, forward(*map(Tensor, (x, w0, b0, w1, b1))).data)
+
+
+def fused_and_composed(sizes, out_activation, x_grad, frozen=False, seed=0):
+    """Forward and every gradient of the same MLP run fused and composed (float32)."""
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((9, sizes[0])).astype(np.float32)
+    w = rng.standard_normal((9, sizes[-1])).astype(np.float32)
+    runs = []
+    for fused in (True, False):
+        net = MLP(sizes, "relu", out_activation, rng=np.random.default_rng(seed + 1), fused=fused)
+        for p in net.parameters():
+            p.requires_grad = not frozen
+        inp = Tensor(x, requires_grad=x_grad)
+        out = net(inp)
+        (out * Tensor(w)).sum().backward()
+        runs.append([out.data, net.preactivation.data, inp.grad] + [p.grad for p in net.parameters()])
+    return runs
+
+
+@pytest.mark.parametrize("sizes, out_activation, x_grad, frozen", [
+    ((11, 16, 8, 1), None, False, False),     # a critic's step
+    ((11, 16, 8, 1), None, True, True),       # the critic in the actor's step: dL/da only
+    ((9, 16, 8, 2), "tanh", False, False),    # the deep actor
+])
+def test_fused_mlp_is_bit_for_bit_the_composed_network(sizes, out_activation, x_grad, frozen):
+    fused, composed = fused_and_composed(sizes, out_activation, x_grad, frozen)
+    for k, (a, b) in enumerate(zip(fused, composed)):
+        assert (a is None) == (b is None), k
+        if a is not None:
+            np.testing.assert_array_equal(a, b, err_msg=f"array {k}")
+
+
+def test_fused_mlp_gradients_float64():
+    rng = np.random.default_rng(3)
+    shapes = [(4, 6), (6,), (6, 5), (5,), (5, 1), (1,)]
+    params = [rng.standard_normal(s) for s in shapes]
+    check_grad(lambda x, *p: relu_mlp(x, list(p)), rng.standard_normal((7, 4)), *params)
 
 
 def test_mlp_concatenates_several_inputs():
@@ -90,6 +127,49 @@ def test_adam_keeps_float32():
     p.grad = np.ones(3, np.float32)
     opt.step()
     assert p.data.dtype == np.float32
+
+
+def reference_adam(params, grads, steps, lr=1e-3, b1=0.9, b2=0.999, eps=1e-8):
+    """Algorithm 1 tensor by tensor, the operations in optim.Adam's order (float32)."""
+    params = [p.copy() for p in params]
+    m, v = [np.zeros_like(p) for p in params], [np.zeros_like(p) for p in params]
+    for t in range(1, steps + 1):
+        for p, g, mi, vi in zip(params, grads[t - 1], m, v):
+            mi *= b1
+            mi += g * (1 - b1)
+            vi *= b2
+            vi += g * (1 - b2) * g
+            p -= (mi / (1.0 - b1 ** t)) * lr / (np.sqrt(vi / (1.0 - b2 ** t)) + eps)
+    return params
+
+
+def test_adam_over_one_flat_buffer_is_bit_for_bit_the_per_tensor_formula():
+    rng = np.random.default_rng(0)
+    shapes = [(11, 7), (7,), (7, 5), (5,), (5, 1), (1,)]
+    tensors = [Tensor(rng.standard_normal(s).astype(np.float32), requires_grad=True) for s in shapes]
+    start = [t.data.copy() for t in tensors]
+    grads = [[rng.standard_normal(s).astype(np.float32) for s in shapes] for _ in range(5)]
+    opt = Adam(tensors, lr=1e-3)
+    assert all(np.shares_memory(t.data, opt.flat) for t in tensors)   # views into one buffer
+    for step in grads:
+        for t, g in zip(tensors, step):
+            t.grad = g
+        opt.step()
+    for t, expected in zip(tensors, reference_adam(start, grads, 5)):
+        np.testing.assert_array_equal(t.data, expected)
+
+
+def test_adam_leaves_a_parameter_without_gradient_and_its_moments_alone():
+    a, b = Tensor(np.ones(3, np.float32), True), Tensor(np.ones(2, np.float32), True)
+    opt = Adam([a, b], lr=0.1)
+    a.grad, b.grad = np.ones(3, np.float32), None
+    opt.step()
+    np.testing.assert_array_equal(b.data, 1.0)
+    assert a.data[0] < 1.0 and not opt.v[3:].any()
+    a.grad, b.grad = None, np.ones(2, np.float32)
+    opt.step()                              # b's first step, at t = 2: m^ = m / (1 - b1^2)
+    np.testing.assert_allclose(b.data, 1.0 - 0.1 * (0.1 / 0.19) / (np.sqrt(0.001 / (1 - 0.999 ** 2)) + 1e-8),
+                               rtol=1e-6)
 
 
 def test_mlp_fits_regression():
