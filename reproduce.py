@@ -186,8 +186,8 @@ def update_readme(readme, tables):
 
 
 def job_list(args, protocol, out, seeds):
-    """The run's jobs: trainings (longest first), then what needs them: evaluations, the
-    generalisation evaluations, the chained evaluations."""
+    """The run's jobs: trainings, then what needs them: evaluations, the generalisation
+    evaluations, the chained evaluations."""
     from snnrl import jobs
     from snnrl.experiments import ABLATIONS, AGENTS, PLAIN_TASKS, PLAIN_VARIANTS, ablation_protocol
     train_tasks = [t for t in ("end_to_end", "transfer", "reach")
@@ -199,6 +199,9 @@ def job_list(args, protocol, out, seeds):
     if args.ablations:
         variants += [("reach", agent, label, ablation_protocol(protocol, changes))
                      for label, (agent, changes) in ABLATIONS.items()]
+    # the longest first, so that short jobs fill the last minutes: a hybrid update costs about
+    # twice a deep actor's, and end_to_end trains longest (benchmarks/README.md)
+    variants.sort(key=lambda v: (v[1] != "hybrid", ("end_to_end", "reach", "transfer").index(v[0])))
     trainings = [jobs.training_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds]
     evaluations = [jobs.evaluation_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds
                    if t in args.only or label]
