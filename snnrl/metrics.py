@@ -57,7 +57,7 @@ def generalisation_metrics(runs):
     """{(task, agent): [per-seed runs]} of the generalisation evaluations -> {task: {agent:
     entry}}: success over GENERALISATION_CONFIGS with its interval, and on the low starts."""
     out = {}
-    for (task, agent), seed_runs in sorted(runs.items()):
+    for (task, agent), seed_runs in sorted(runs.items(), key=lambda item: (item[0][0], AGENTS.index(item[0][1]))):
         cells = stats.scores([r["records"] for r in seed_runs])      # (seeds, configurations)
         entry = {"success_mean": float(cells.mean()), "seed_success": cells.mean(axis=1).tolist(),
                  "success_ci": stats.success_interval(cells, stats.generator("generalisation", task, agent)),

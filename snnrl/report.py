@@ -105,7 +105,7 @@ def comparison_sentence(metrics, task):
 CLAIM = {"hybrid ahead": "supports the paper's claim that the hybrid agent beats classical DDPG",
          "DDPG ahead": "does not support the paper's claim: classical DDPG does better",
          "cannot tell": "cannot tell whether the hybrid agent beats classical DDPG (the interval "
-                        "of the difference spans 0)"}
+                        "of the difference includes 0)"}
 
 
 def comparison_section(metrics):
@@ -136,15 +136,15 @@ def generalisation_section(metrics):
              f"{some['trials']} trials (SPEC §13)**", "",
              "| task | agent | the 10 evaluation environments | whole workspace | low starts |",
              "|---|---|---|---|---|"]
+    def success(e):
+        return f"{e['success_mean']:.3f} {ci(e.get('success_ci'))}" if e else "n/a"
+
     for task, agents in g.items():
         for agent, e in agents.items():
             low = e.get("low_start")
-            table = metrics.get(task, {}).get(agent)
-            lines.append(f"| {task} | {agent} | {table['success_mean']:.3f} {ci(table.get('success_ci'))} | "
-                         if table else f"| {task} | {agent} | n/a | ")
-            lines[-1] += (f"{e['success_mean']:.3f} {ci(e['success_ci'])} | "
-                          + (f"{low['success_mean']:.3f} {ci(low['success_ci'])} ({low['configs']})"
-                             if low else "–") + " |")
+            cells = [task, agent, success(metrics.get(task, {}).get(agent)), success(e),
+                     f"{success(low)} ({low['configs']})" if low else "–"]
+            lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "Low starts: the gripper starts low for how far it is to the side of the box "
               "(D_y < D_x / 2), an approach the two training starts do not show.", ""]
     return lines
