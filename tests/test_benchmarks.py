@@ -82,3 +82,18 @@ def test_ab_and_peer_run():
     assert "hybrid update" in out and "ddpg act" in out
     out = run("peer.py", "--steps", "40", "--chunk", "20", "--trials", "1", "--envs", "1")
     assert "snnrl DDPG:" in out and ("ratio snnrl / SB3" in out or "not available" in out)
+
+
+def test_the_seed_study_scores_a_run_as_its_own_metrics(reach_run):
+    """benchmarks/seeds.py at the run's own seed count gives metrics.json's entries."""
+    folder, _ = reach_run
+    metrics = json.loads((folder / "metrics.json").read_text())
+    scored = load("seeds").score(folder, "reach", 1)
+    assert set(scored) == {"reach", "reach_plain"}
+    for key, (entries, comparison) in scored.items():
+        assert comparison == metrics["comparison"][key]
+        for agent, entry in entries.items():
+            for field in ("success_mean", "success_ci", "time_ci", "seed_success"):
+                assert entry[field] == metrics[key][agent][field], (key, agent, field)
+    assert load("seeds").score(folder, "reach", 2) == {}
+    assert "fewer than 2 seeds" in run("seeds.py", "--out", str(folder), "--counts", "1,2")

@@ -1,0 +1,77 @@
+"""How a run's reach intervals narrow with the number of seeds (issue 20's seed study).
+
+    python benchmarks/seeds.py [--out results] [--task reach] [--counts 3,5,10]
+
+Not a timing. Reads a run's evaluation records (<out>/evals/<task>-<label>-seed<s>.npz,
+e.g. from `python reproduce.py --only reach --seeds 10`) and, for each count k, scores
+seeds 0..k-1 as a k-seed run would (snnrl.metrics with the same interval generators):
+per agent the success with its 95% interval and the interval's width, and hybrid against
+DDPG, for the default (stabilised) agents and the paper's algorithm (plain DDPG). At the
+run's own seed count the numbers equal its metrics.json.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from snnrl.experiments import AGENTS, PLAIN_VARIANTS  # noqa: E402
+from snnrl.metrics import comparison_metrics, task_metrics  # noqa: E402
+from snnrl.records import load_records  # noqa: E402
+
+PLAIN_LABEL = {agent: label for label, agent in PLAIN_VARIANTS.items()}
+
+
+def seed_runs(out, task, label):
+    """Evaluation records of seeds 0, 1, ... of one (task, label), as long as they exist."""
+    runs = []
+    while (path := Path(out) / "evals" / f"{task}-{label}-seed{len(runs)}.npz").exists():
+        records, extra = load_records(path)
+        runs.append({"records": records, "extra": extra})
+    return runs
+
+
+def ci(pair):
+    return f"[{pair[0]:.2f}, {pair[1]:.2f}]"
+
+
+def score(out, task, k):
+    """{table key: (entries per agent, comparison)} of seeds 0..k-1, for the default and the
+    plain rows; a key is missing where the run has fewer than k seeds of it."""
+    scored = {}
+    for key, labels in ((task, {a: a for a in AGENTS}), (f"{task}_plain", PLAIN_LABEL)):
+        runs = {(key, agent): seed_runs(out, task, labels[agent])[:k] for agent in AGENTS}
+        if all(len(r) == k for r in runs.values()):
+            scored[key] = ({agent: task_metrics(runs[(key, agent)], (key, agent)) for agent in AGENTS},
+                           comparison_metrics(runs, key))
+    return scored
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="results", help="the run's output folder")
+    parser.add_argument("--task", default="reach", choices=("reach", "transfer"))
+    parser.add_argument("--counts", default="3,5,10", help="seed counts, comma-separated")
+    args = parser.parse_args()
+    counts = [int(c) for c in args.counts.split(",")]
+    print(f"| {args.task} | seeds | hybrid | width | DDPG | width | hybrid − DDPG | P(hybrid > DDPG) | verdict |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, key in (("default", args.task), ("plain DDPG", f"{args.task}_plain")):
+        for k in counts:
+            scored = score(args.out, args.task, k)
+            if key not in scored:
+                print(f"| {name} | {k} | (fewer than {k} seeds in {args.out}) |")
+                continue
+            entries, cmp = scored[key]
+            cells = []
+            for agent in AGENTS:
+                lo, hi = entries[agent]["success_ci"]
+                cells += [f"{entries[agent]['success_mean']:.3f} {ci((lo, hi))}", f"{hi - lo:.2f}"]
+            d_lo, d_hi = cmp["difference_ci"]
+            print(f"| {name} | {k} | " + " | ".join(cells) +
+                  f" | {cmp['difference']:+.3f} [{d_lo:+.2f}, {d_hi:+.2f}] | "
+                  f"{cmp['p_improvement']:.2f} {ci(cmp['p_improvement_ci'])} | {cmp['verdict']} |")
+
+
+if __name__ == "__main__":
+    main()
