@@ -7,7 +7,7 @@ e.g. from `python reproduce.py --only reach --seeds 10`) and, for each count k, 
 seeds 0..k-1 as a k-seed run would (snnrl.metrics with the same interval generators):
 per agent the success with its 95% interval and the interval's width, and hybrid against
 DDPG, for the default (stabilised) agents and the paper's algorithm (plain DDPG). At the
-run's own seed count the numbers equal its metrics.json.
+run's own seed count the numbers equal its metrics.json. One seed has no interval (snnrl.stats).
 """
 
 import argparse
@@ -18,6 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from snnrl.experiments import AGENTS, PLAIN_VARIANTS  # noqa: E402
 from snnrl.metrics import comparison_metrics, task_metrics  # noqa: E402
 from snnrl.records import load_records  # noqa: E402
+from snnrl.report import ci  # noqa: E402
 
 PLAIN_LABEL = {agent: label for label, agent in PLAIN_VARIANTS.items()}
 
@@ -31,8 +32,8 @@ def seed_runs(out, task, label):
     return runs
 
 
-def ci(pair):
-    return f"[{pair[0]:.2f}, {pair[1]:.2f}]"
+def width(pair):
+    return f"{pair[1] - pair[0]:.2f}" if pair else "–"
 
 
 def score(out, task, k):
@@ -65,13 +66,11 @@ def main():
             entries, cmp = scored[key]
             cells = []
             for agent in AGENTS:
-                lo, hi = entries[agent]["success_ci"]
-                cells += [f"{entries[agent]['success_mean']:.3f} {ci((lo, hi))}", f"{hi - lo:.2f}"]
-            d_lo, d_hi = cmp["difference_ci"]
+                e = entries[agent]
+                cells += [f"{e['success_mean']:.3f} {ci(e['success_ci'])}".strip(), width(e["success_ci"])]
             print(f"| {name} | {k} | " + " | ".join(cells) +
-                  f" | {cmp['difference']:+.3f} [{d_lo:+.2f}, {d_hi:+.2f}] | "
-                  f"{cmp['p_improvement']:.2f} {ci(cmp['p_improvement_ci'])} | {cmp['verdict']} |")
-
+                  f" | {cmp['difference']:+.3f} {ci(cmp['difference_ci'], sign=True)}".rstrip() +
+                  f" | {cmp['p_improvement']:.2f} {ci(cmp['p_improvement_ci'])}".rstrip() + f" | {cmp['verdict']} |")
 
 if __name__ == "__main__":
     main()

@@ -81,17 +81,20 @@ def task_table(metrics, task):
 
 
 def difference_text(c):
-    return f"{c['difference']:+.3f} {ci(c['difference_ci'], 2, sign=True)}"
+    return f"{c['difference']:+.3f} {ci(c['difference_ci'], 2, sign=True)}".strip()
 
 
 def comparison_sentence(metrics, task):
     """What the two rows of a table show together, from the comparisons' intervals."""
     comparison = metrics.get("comparison", {})
-    parts = []
+    parts, one_seed = [], False
     for key, under in ((f"{task}_plain", "under the paper's algorithm (plain DDPG)"),
                        (task, "with the TD3 stabilisers")):
         c = comparison.get(key)
-        if c:
+        if c and c["difference_ci"] is None:
+            one_seed = True
+            parts.append(f"{under}, hybrid − DDPG is {difference_text(c)}")
+        elif c:
             reading = {"hybrid ahead": "the hybrid agent is ahead by",
                        "DDPG ahead": "classical DDPG is ahead: hybrid − DDPG is",
                        "cannot tell": "the two cannot be told apart: hybrid − DDPG is"}[c["verdict"]]
@@ -99,13 +102,15 @@ def comparison_sentence(metrics, task):
     if not parts:
         return ""
     text = "; ".join(parts)
-    return text[0].upper() + text[1:] + " (95% intervals, stratified bootstrap over seeds)."
+    return text[0].upper() + text[1:] + (f" ({ONE_SEED})." if one_seed else
+                                          " (95% intervals, stratified bootstrap over seeds).")
 
 
 CLAIM = {"hybrid ahead": "supports the paper's claim that the hybrid agent beats classical DDPG",
          "DDPG ahead": "does not support the paper's claim: classical DDPG does better",
          "cannot tell": "cannot tell whether the hybrid agent beats classical DDPG (the interval "
                         "of the difference includes 0)"}
+ONE_SEED = "one seed: no interval, so no telling a difference of agents from one of seeds"
 
 
 def comparison_section(metrics):
@@ -116,13 +121,16 @@ def comparison_section(metrics):
     lines = ["**Hybrid against DDPG (SPEC §13)**", "",
              "| table | hybrid − DDPG, success | P(hybrid > DDPG) | this run |", "|---|---|---|---|"]
     for key, c in comparison.items():
-        lines.append(f"| {key.replace('_', ' ')} | {difference_text(c)} | {c['p_improvement']:.2f} "
-                     f"{ci(c['p_improvement_ci'])} | {c['verdict']} |")
+        p = f"{c['p_improvement']:.2f} {ci(c['p_improvement_ci'])}".strip()
+        lines.append(f"| {key.replace('_', ' ')} | {difference_text(c)} | {p} | {c['verdict']} |")
     lines.append("")
     for task in ("reach", "transfer"):
         for key, what in ((f"{task}_plain", "the paper's algorithm"), (task, "the stabilised default")):
             if key in comparison:
-                lines.append(f"- {task}, {what}: this run {CLAIM[comparison[key]['verdict']]}.")
+                c = comparison[key]
+                claim = CLAIM[c["verdict"]] if c["difference_ci"] else \
+                    f"cannot tell whether the hybrid agent beats classical DDPG ({ONE_SEED})"
+                lines.append(f"- {task}, {what}: this run {claim}.")
     return lines + [""]
 
 
@@ -137,7 +145,7 @@ def generalisation_section(metrics):
              "| task | agent | the 10 evaluation environments | whole workspace | low starts |",
              "|---|---|---|---|---|"]
     def success(e):
-        return f"{e['success_mean']:.3f} {ci(e.get('success_ci'))}" if e else "n/a"
+        return f"{e['success_mean']:.3f} {ci(e.get('success_ci'))}".strip() if e else "n/a"
 
     for task, agents in g.items():
         for agent, e in agents.items():
@@ -279,7 +287,8 @@ def write_report(path, metrics, figures, command):
         "run's evaluation records (metrics.json); the paper's numbers are quoted beside them.", "",
         "Success: mean over trials and seeds per evaluation environment, then μ ± σ over the 10 "
         "environments (the paper's format) and, in brackets, its 95% confidence interval (stratified "
-        "bootstrap over seeds within environments, 10,000 replicates; SPEC §13). Time: simulated "
+        "bootstrap over seeds within environments, 10,000 replicates; SPEC §13; a run of one seed "
+        "has none). Time: simulated "
         "seconds from the episode's start to success, μ ± σ over successful trials (SPEC §2.8). "
         "Each row evaluates, per seed, the weights of the best noise-free check on the training "
         "environments during training (as Tang et al. did; in reach, ties go to the better check on "

@@ -12,6 +12,9 @@ drawn at once as index arrays: no Python loop over them.
 Hybrid against DDPG: the difference of the aggregates, and the probability of
 improvement P(hybrid > DDPG): per environment, the share of (hybrid seed, DDPG seed)
 pairs in which the hybrid scores higher, ties counted half, averaged over environments.
+
+One seed has no spread to resample: its bootstrap would give a zero-width interval that
+says nothing, so a one-seed run (e.g. --quick) gets no intervals and no verdict.
 """
 
 import zlib
@@ -21,6 +24,7 @@ import numpy as np
 REPLICATES = 10_000
 LEVEL = 0.95
 STATS_SEED = 20231302          # the intervals' own generator (not a training or evaluation seed)
+MIN_SEEDS = 2                  # fewer seeds than this: no interval (None), verdict "cannot tell"
 
 
 def scores(records_per_seed):
@@ -58,11 +62,15 @@ def interval(values, level=LEVEL):
 
 def success_interval(cells, rng):
     """CI of the table's success (mean over environments of the mean over seeds)."""
+    if len(cells) < MIN_SEEDS:
+        return None
     return interval(pick(cells, resample(*cells.shape, rng)).mean(axis=(1, 2)))
 
 
 def time_interval(sums, counts, rng):
     """CI of the table's time: the mean over every successful trial, pooled."""
+    if len(sums) < MIN_SEEDS:
+        return None
     index = resample(*sums.shape, rng)
     with np.errstate(invalid="ignore", divide="ignore"):
         return interval(pick(sums, index).sum(axis=(1, 2)) / pick(counts, index).sum(axis=(1, 2)))
@@ -79,15 +87,16 @@ def improvement_probability(a, b):
 def compare(hybrid, ddpg, rng):
     """Hybrid against DDPG from their (seeds, envs) scores: the difference of success with
     its interval, the probability of improvement with its interval, and a verdict."""
-    ih, id_ = resample(*hybrid.shape, rng), resample(*ddpg.shape, rng)
-    h, d = pick(hybrid, ih), pick(ddpg, id_)
-    difference = float(hybrid.mean() - ddpg.mean())
-    diff_ci = interval(h.mean(axis=(1, 2)) - d.mean(axis=(1, 2)))
-    p = float(improvement_probability(hybrid, ddpg))
-    p_ci = interval(improvement_probability(h, d))
-    verdict = "hybrid ahead" if diff_ci[0] > 0 else "DDPG ahead" if diff_ci[1] < 0 else "cannot tell"
-    return {"difference": difference, "difference_ci": diff_ci, "p_improvement": p,
-            "p_improvement_ci": p_ci, "verdict": verdict}
+    out = {"difference": float(hybrid.mean() - ddpg.mean()), "difference_ci": None,
+           "p_improvement": float(improvement_probability(hybrid, ddpg)), "p_improvement_ci": None,
+           "verdict": "cannot tell"}
+    if min(len(hybrid), len(ddpg)) < MIN_SEEDS:
+        return out
+    h, d = pick(hybrid, resample(*hybrid.shape, rng)), pick(ddpg, resample(*ddpg.shape, rng))
+    lo, hi = out["difference_ci"] = interval(h.mean(axis=(1, 2)) - d.mean(axis=(1, 2)))
+    out["p_improvement_ci"] = interval(improvement_probability(h, d))
+    out["verdict"] = "hybrid ahead" if lo > 0 else "DDPG ahead" if hi < 0 else "cannot tell"
+    return out
 
 
 def generator(*key):

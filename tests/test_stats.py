@@ -63,6 +63,16 @@ def test_identical_agents_give_one_half_and_cannot_tell():
     assert c["p_improvement_ci"][0] < 0.5 < c["p_improvement_ci"][1]
 
 
+def test_one_seed_gets_no_interval_and_no_verdict():
+    hybrid, ddpg = np.full((1, 10), 0.9), np.full((1, 10), 0.1)   # far apart, but one seed each
+    assert stats.success_interval(hybrid, rng()) is None
+    assert stats.time_interval(np.ones((1, 10)), np.ones((1, 10)), rng()) is None
+    c = stats.compare(hybrid, ddpg, rng())
+    assert c["difference"] == pytest.approx(0.8) and c["p_improvement"] == 1.0
+    assert c["difference_ci"] is None and c["p_improvement_ci"] is None and c["verdict"] == "cannot tell"
+    assert stats.compare(np.full((2, 10), 0.9), np.full((2, 10), 0.1), rng())["verdict"] == "hybrid ahead"
+
+
 def test_probability_of_improvement_counts_ties_half_per_environment():
     a = np.array([[1.0, 0.0], [0.5, 0.0]])                    # seeds x environments
     b = np.array([[0.5, 0.0], [0.0, 1.0]])
@@ -100,3 +110,25 @@ def test_the_generalisation_set_is_its_own_and_stays_put():
                                                    "goal": (0.011, 0.066)}
     assert GENERALISATION_CONFIGS["transfer"][0] == {"box": (-0.089, 0.507, 0.0), "goal": (-0.235, 0.125)}
     assert sum(map(is_low_start, GENERALISATION_CONFIGS["reach"])) == 22
+
+
+def test_the_report_says_what_the_comparison_supports_and_that_one_seed_cannot():
+    from snnrl import report
+    three = {"difference": 0.449, "difference_ci": [0.30, 0.61], "p_improvement": 0.8,
+             "p_improvement_ci": [0.7, 0.89], "verdict": "hybrid ahead"}
+    spans = {**three, "difference": -0.01, "difference_ci": [-0.06, 0.04], "verdict": "cannot tell"}
+    one = stats.compare(np.full((1, 10), 0.9), np.full((1, 10), 0.1), rng())
+    metrics = {"comparison": {"reach_plain": three, "reach": spans, "transfer": one}}
+    assert report.comparison_sentence(metrics, "reach") == (
+        "Under the paper's algorithm (plain DDPG), the hybrid agent is ahead by +0.449 [+0.30, +0.61]; "
+        "with the TD3 stabilisers, the two cannot be told apart: hybrid − DDPG is -0.010 [-0.06, +0.04] "
+        "(95% intervals, stratified bootstrap over seeds).")
+    assert report.comparison_sentence(metrics, "transfer") == (
+        f"With the TD3 stabilisers, hybrid − DDPG is +0.800 ({report.ONE_SEED}).")
+    claims = [line for line in report.comparison_section(metrics) if line.startswith("- ")]
+    assert claims == ["- reach, the paper's algorithm: this run supports the paper's claim that the hybrid "
+                      "agent beats classical DDPG.",
+                      "- reach, the stabilised default: this run cannot tell whether the hybrid agent beats "
+                      "classical DDPG (the interval of the difference includes 0).",
+                      "- transfer, the stabilised default: this run cannot tell whether the hybrid agent "
+                      f"beats classical DDPG ({report.ONE_SEED})."]
