@@ -141,7 +141,7 @@ def generalisation_section(metrics):
         return []
     some = next(iter(next(iter(g.values())).values()))
     lines = [f"**Generalisation: {some['configs']} configurations over the whole workspace × "
-             f"{some['trials']} trials (SPEC §13)**", "",
+             f"{some['trials']} trial{'s' * (some['trials'] != 1)} (SPEC §13)**", "",
              "| task | agent | the 10 evaluation environments | whole workspace | low starts |",
              "|---|---|---|---|---|"]
     def success(e):
