@@ -90,6 +90,21 @@ def records(success_by_seed_env):
     return [[[{"success": bool(s), "time": 1.0 if s else None}] for s in env] for env in success_by_seed_env]
 
 
+def test_a_run_of_three_seeds_carries_intervals_around_its_entries_and_a_verdict():
+    from snnrl.metrics import comparison_metrics, task_metrics
+    draw = np.random.default_rng(4)
+    runs = {("reach", "hybrid"): draw.random((3, 10)) < 0.9, ("reach", "ddpg"): draw.random((3, 10)) < 0.3}
+    runs = {k: [{"records": seed, "extra": {}} for seed in records(v)] for k, v in runs.items()}
+    for agent in ("hybrid", "ddpg"):
+        entry = task_metrics(runs[("reach", agent)], ("reach", agent))
+        lo, hi = entry["success_ci"]
+        assert lo <= entry["success_mean"] <= hi and lo < hi
+        assert entry["time_ci"] == [1.0, 1.0]                 # every success took 1 s
+    c = comparison_metrics(runs, "reach")
+    assert c["difference_ci"][0] <= c["difference"] <= c["difference_ci"][1]
+    assert c["verdict"] == "hybrid ahead"
+
+
 def test_scores_are_success_over_trials_per_seed_and_environment():
     recs = [[[{"success": True, "time": 1.0}, {"success": False, "time": None}]] * 2,
             [[{"success": True, "time": 2.0}] * 2] * 2]
