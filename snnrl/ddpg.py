@@ -131,13 +131,10 @@ class ReplayBuffer:
 
 
 def soft_update(target, source, tau):
-    """theta' <- tau theta + (1 - tau) theta' (Lillicrap et al. 2015, Algorithm 1), for two
-    networks or for two flat buffers of the same layout (optim.flatten: one call for all)."""
-    pairs = [(target, source)] if isinstance(target, np.ndarray) else \
-        [(t.data, s.data) for t, s in zip(target.parameters(), source.parameters())]
-    for t, s in pairs:
-        t *= 1.0 - tau
-        t += tau * s
+    """theta' <- tau theta + (1 - tau) theta' (Lillicrap et al. 2015, Algorithm 1), in place,
+    on two networks' flat parameter buffers of the same layout (optim.flatten)."""
+    target *= 1.0 - tau
+    target += tau * source
 
 
 def _set_requires_grad(params, flag):

@@ -14,13 +14,9 @@ def flatten(params):
     dtypes = {p.dtype for p in params}
     if len(dtypes) != 1:
         raise ValueError(f"flatten needs parameters of one dtype, got {sorted(map(str, dtypes))}")
-    flat = np.empty(sum(p.data.size for p in params), dtypes.pop())
-    offset = 0
-    for p in params:
-        view = flat[offset:offset + p.data.size].reshape(p.shape)
-        view[...] = p.data
+    flat = np.concatenate([p.data.ravel() for p in params])
+    for p, view in zip(params, views(flat, params)):
         p.data = view
-        offset += p.data.size
     return flat
 
 

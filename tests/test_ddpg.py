@@ -5,6 +5,7 @@ from snnrl.autograd import Tensor
 from snnrl.ddpg import DDPG, DDPGConfig, ReplayBuffer, soft_update
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
+from snnrl.optim import flatten
 
 
 class Point:
@@ -98,7 +99,7 @@ def test_soft_update_formula():
     rng = np.random.default_rng(0)
     target, source = MLP((2, 3, 1), rng=rng), MLP((2, 3, 1), rng=rng)
     before = [p.data.copy() for p in target.parameters()]
-    soft_update(target, source, tau=0.1)
+    soft_update(flatten(target.parameters()), flatten(source.parameters()), tau=0.1)
     for t, b, s in zip(target.parameters(), before, source.parameters()):
         np.testing.assert_allclose(t.data, 0.1 * s.data + 0.9 * b, rtol=1e-6)
 
