@@ -52,7 +52,8 @@ def parse_args(argv):
                         "address (tcp://host:8786), or 'local' for a LocalCluster of --jobs workers "
                         "(optional extra: pip install -e \".[cluster]\")")
     parser.add_argument("--ablations", action="store_true", help="also train the reach variants of "
-                        "snnrl.experiments.ABLATIONS (rate decoding, Bernoulli input, plain DDPG, white noise)")
+                        "snnrl.experiments.ABLATIONS (rate decoding, Bernoulli input, white noise; plain DDPG is "
+                        "in every run)")
     parser.add_argument("--episodes", type=positive_int, help="episodes per training environment "
                         "(default: the paper's 100; --quick 2)")
     parser.add_argument("--trials", type=positive_int, help="trials per evaluation environment "
@@ -145,12 +146,13 @@ def write_figures(grouped, out):
 
 def write_views(out, only, seed):
     """The spike raster and the episode GIFs of seed's best checkpoints (snnrl.animate)."""
+    from snnrl import jobs
     from snnrl.animate import write_views
     from snnrl.experiments import AGENTS
     trained = [t for t in ("reach", "transfer") if t in only or "chained" in only]
     files = []
     for agent in AGENTS:
-        paths = [out / "checkpoints" / f"{t}-{agent}-seed{seed}.npz" if t in trained else None
+        paths = [jobs.job_path(out, "checkpoints", t, agent, seed) if t in trained else None
                  for t in ("reach", "transfer")]
         files += write_views(out, *paths, agent=agent)
     return files

@@ -1,7 +1,7 @@
 """Two revisions of snnrl timed in turns on a shared, noisy machine: ms per DDPG update and
 per action at batch 1, for both agents (reach, default sizes, one BLAS thread).
 
-    python benchmarks/ab.py REV_A REV_B [--rounds N] [--updates N]
+    python benchmarks/ab.py REV_A REV_B [--rounds N] [--updates N] [--actions N]
 
 Each revision's snnrl/ is exported (git archive; WORK: the working tree) and runs in a
 fresh process per round, A then B, then B then A, ...: load that comes and goes hits

@@ -17,8 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from reproduce import machine_speed  # noqa: E402
-
-BUDGET_MIN, REFERENCE_SPEED = 30.0, 12_000   # SPEC §8: 30 min where S = 12,000
+from snnrl.metrics import BUDGET_MINUTES, REFERENCE_SPEED  # noqa: E402  (SPEC §8)
 
 
 def normalised(wall_minutes, speed):
@@ -32,14 +31,15 @@ def main():
     speed = machine_speed()
     print(f"S = {speed:,.0f} reach control steps/s on one core (reproduce.machine_speed); "
           f"load average {os.getloadavg()[0]:.2f}")
-    print(f"budget: 30 min x 12,000 / S = {BUDGET_MIN * REFERENCE_SPEED / speed:.1f} min on this machine")
+    print(f"budget: {BUDGET_MINUTES} min x {REFERENCE_SPEED:,} / S = {BUDGET_MINUTES * REFERENCE_SPEED / speed:.1f} "
+          "min on this machine")
     if args.metrics:
         metrics = json.loads(Path(args.metrics).read_text())
         wall = metrics["wall_s"] / 60
         run_speed = metrics.get("machine_speed")
         if run_speed:
             print(f"run: {wall:.1f} wall min at its S = {run_speed:,.0f}: "
-                  f"{normalised(wall, run_speed):.1f} normalised min (budget {BUDGET_MIN:.0f})")
+                  f"{normalised(wall, run_speed):.1f} normalised min (budget {BUDGET_MINUTES})")
         print(f"     at this S: {normalised(wall, speed):.1f} normalised min")
 
 

@@ -1,7 +1,7 @@
 """The FLOP floor of a DDPG update: its matrix products, timed alone at exactly their
 shapes on this machine (float32, one BLAS thread), against the update's own time.
 
-    python benchmarks/floor.py [--updates N] [--repeats N]
+    python benchmarks/floor.py [--updates N] [--repeats N] [--rounds N]
 
 An update (DDPG.update, SPEC §6) is one critic step per critic and, every policy_delay
 updates, one actor step. Its products, for batch B, critic widths c and actor widths a

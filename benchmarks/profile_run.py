@@ -1,4 +1,6 @@
-"""Where a full default run's CPU-seconds go, by part, estimated from short trainings.
+"""Where a full default run's CPU-seconds go, by part, estimated from short trainings:
+its 18 default trainings and their evaluations (not the plain-DDPG rows of issue 26, nor
+the generalisation evaluations).
 
     python benchmarks/profile_run.py [--metrics PATH] [--results DIR] [--episodes N]
                                      [--tasks reach,transfer,end_to_end] [--agents hybrid,ddpg]
@@ -47,11 +49,10 @@ import floor  # noqa: E402  (benchmarks/floor.py: the products of an update)
 
 from snnrl import ddpg, env, experiments, lif, optim, records  # noqa: E402
 from snnrl.blas import single_thread  # noqa: E402
-from snnrl.configs import EVAL_CONFIGS, TRAIN_CONFIGS  # noqa: E402
+from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS  # noqa: E402
 from snnrl.ddpg import DDPGConfig  # noqa: E402
 from snnrl.experiments import AGENTS, Protocol  # noqa: E402
-
-TASKS = ("reach", "transfer", "end_to_end")
+from snnrl.jobs import job_path  # noqa: E402
 SEEDS = 3
 # A full default run's counts per seed when no --metrics is given: 80e3a4b's run of
 # 2026-12-16 (S 10,333), its metrics.json "training" entries.
@@ -145,14 +146,10 @@ def profile_training(task, agent, episodes):
 
 def trained_actor(results_dir, task, agent, fallback):
     """The seed-0 best actor of a run's checkpoint folder, or `fallback`'s weights."""
-    protocol = Protocol()
     if results_dir:
-        path = Path(results_dir) / "checkpoints" / f"{task}-{agent}-seed0.npz"
-        with np.load(path, allow_pickle=False) as z:
-            state = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("best/")}
-    else:
-        state = fallback["best_actor"]
-    return experiments.load_actor(task, agent, state, protocol, np.random.default_rng(0))
+        path = job_path(results_dir, "checkpoints", task, agent, 0)
+        return experiments.actor_from_checkpoint(path, "best", np.random.default_rng(0))[0]
+    return experiments.load_actor(task, agent, fallback["best_actor"], Protocol(), np.random.default_rng(0))
 
 
 def evaluation_seconds(task, actor, trials=None, envs=2):
@@ -204,11 +201,11 @@ def main():
     args = parser.parse_args()
     tasks, agents = args.tasks.split(","), args.agents.split(",")
     full, protocol = counts(args.metrics), Protocol()
-    table, units, results = defaultdict(float), {}, {}
+    table, results = defaultdict(float), {}
     for task in tasks:
         for agent in agents:
             result, unit = profile_training(task, agent, args.episodes)
-            results[task, agent], units[task, agent] = result, unit
+            results[task, agent] = result
             n = full[task, agent]
             steps, updates = sum(n["env_steps"]), sum(n["updates"])
             products, _ = floor.floor_seconds(floor.update_products(

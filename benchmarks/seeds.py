@@ -16,6 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from snnrl.experiments import AGENTS, PLAIN_VARIANTS  # noqa: E402
+from snnrl.jobs import job_path  # noqa: E402
 from snnrl.metrics import comparison_metrics, task_metrics  # noqa: E402
 from snnrl.records import load_records  # noqa: E402
 from snnrl.report import ci  # noqa: E402
@@ -26,7 +27,7 @@ PLAIN_LABEL = {agent: label for label, agent in PLAIN_VARIANTS.items()}
 def seed_runs(out, task, label):
     """Evaluation records of seeds 0, 1, ... of one (task, label), as long as they exist."""
     runs = []
-    while (path := Path(out) / "evals" / f"{task}-{label}-seed{len(runs)}.npz").exists():
+    while (path := job_path(out, "evals", task, label, len(runs))).exists():
         records, extra = load_records(path)
         runs.append({"records": records, "extra": extra})
     return runs
@@ -57,13 +58,13 @@ def main():
     counts = [int(c) for c in args.counts.split(",")]
     print(f"| {args.task} | seeds | hybrid | width | DDPG | width | hybrid − DDPG | P(hybrid > DDPG) | verdict |")
     print("|---|---|---|---|---|---|---|---|---|")
+    scored = {k: score(args.out, args.task, k) for k in counts}
     for name, key in (("default", args.task), ("plain DDPG", f"{args.task}_plain")):
         for k in counts:
-            scored = score(args.out, args.task, k)
-            if key not in scored:
+            if key not in scored[k]:
                 print(f"| {name} | {k} | (fewer than {k} seeds in {args.out}) |")
                 continue
-            entries, cmp = scored[key]
+            entries, cmp = scored[k][key]
             cells = []
             for agent in AGENTS:
                 e = entries[agent]

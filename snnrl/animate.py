@@ -27,11 +27,10 @@ from snnrl.configs import EVAL_CONFIGS, jitter
 from snnrl.episode import EPISODES, acting_steps, group_edges, layer_names, neuron_order, outcome, raster, \
     record_episode
 from snnrl.experiments import actor_from_checkpoint, trial_rng
-from snnrl.files import UnreadableFile, write_atomic
+from snnrl.files import write_atomic
 from snnrl.plots import AGENT_STYLE
 from snnrl.raster import ACTION_COLOURS, ACTION_NAMES, fig_spikes
 from snnrl.scene import draw_frame, move_frame
-from snnrl.tasks import make_env
 from snnrl.world import CONTROL_DT
 
 GIF_SIZE = (800, 420)            # pixels
@@ -72,7 +71,8 @@ class EpisodeAnimation:
         self.clock = self.fig.text(0.99, 0.975, "", fontsize=9, va="top", ha="right")
         self.outcome = self.fig.text(0.01, 0.925, "", fontsize=9, va="top", weight="bold")
         if every > 1:
-            self.fig.text(0.01, 0.01, f"one frame per {every} control steps ({20 / every:.3g} frames/s), "
+            rate = 1 / (every * CONTROL_DT)
+            self.fig.text(0.01, 0.01, f"one frame per {every} control steps ({rate:.3g} frames/s), "
                           "played in real time", fontsize=7, color="0.4")
         spiking = [k for k, s in enumerate(record["spikes"]) if s is not None]
         self.strips = self._draw_strips(spiking) if spiking else []
@@ -298,8 +298,10 @@ def run(args):
     """Record the episode and write it; returns the line to print."""
     actor, header = actor_from_checkpoint(args.checkpoint, rng=0)
     task = args.task or header["meta"]["task"]
-    if header["meta"]["task"] != ("reach" if task == "chained" else task):
-        actor, _ = load_checked(args.checkpoint, "reach" if task == "chained" else task)  # says why
+    acting = "reach" if task == "chained" else task
+    if header["meta"]["task"] != acting:
+        raise ValueError(f"{args.checkpoint} is a {header['meta']['task']} checkpoint of "
+                         f"{header['meta']['agent']}; {acting} is needed here")
     if task == "chained" and not args.transfer:
         raise ValueError("--task chained needs --transfer CHECKPOINT, a transfer checkpoint")
     transfer = load_checked(args.transfer, "transfer")[0] if task == "chained" else None
@@ -311,7 +313,6 @@ def run(args):
     else:
         given = {"box": tuple(args.box) + (0.0,) * (3 - len(args.box)), "start": args.start, "goal": args.goal}
         options = {k: tuple(v) for k, v in given.items() if v is not None}
-        make_env("reach" if task == "chained" else task, seed=0).reset(options=options)  # fits?
     record = record_episode(task, actor, options, transfer)
     if args.out.endswith(".png"):
         path = fig_spikes(record, args.out)
@@ -325,7 +326,7 @@ def main(argv=None):
     parser, args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         print(run(args))
-    except (UnreadableFile, ValueError, RuntimeError) as err:   # RuntimeError: the grasp failed
+    except (ValueError, RuntimeError) as err:   # UnreadableFile is a ValueError; RuntimeError: the grasp failed
         parser.error(str(err))
     except OSError as err:
         parser.exit(1, f"{parser.prog}: error: {err}\n")

@@ -88,7 +88,7 @@ def chained_work(agent, seed, protocol, reach, transfer, log=say):
 def generalisation_work(task, agent, seed, protocol, label, result, log=say):
     """The best-check actor on the generalisation configurations (SPEC §13), in one batch."""
     actor = load_actor(task, agent, result["best_actor"], protocol, np.random.default_rng(seed))
-    key = generalisation_key(task, protocol, result)
+    key = generalisation_key(protocol, result)
     configs = GENERALISATION_CONFIGS[task][:protocol.generalisation_configs]
     records = evaluate(task, actor, key["trials"], seed, configs, together=True)
     log(f"[{task} {label} seed {seed}] generalisation: success {summarise(records)['success_mean']:.3f} "
@@ -96,7 +96,8 @@ def generalisation_work(task, agent, seed, protocol, label, result, log=say):
     return records, key
 
 
-def generalisation_key(task, protocol, result):
+def generalisation_key(protocol, result):
+    """What a generalisation record must match to be reused: the trials, the actor, the set."""
     return {"trials": protocol.generalisation_trials, "actor": digest(result["best_actor"]),
             "configs": [GENERALISATION_SEED, protocol.generalisation_configs]}
 
@@ -107,6 +108,7 @@ def evaluation_key(trials, result):
 
 
 def chained_key(trials, reach, transfer):
+    """What a chained record must match to be reused: the trials and both actors."""
     return {"trials": trials, "actors": [digest(reach["best_actor"]), digest(transfer["best_actor"])]}
 
 
@@ -168,7 +170,7 @@ def generalisation_job(out_dir, task, agent, seed, protocol, label=None):
 
     def load(path, results):
         records, extra = load_records(path)
-        if extra != as_json(generalisation_key(task, protocol, results[train_name])):
+        if extra != as_json(generalisation_key(protocol, results[train_name])):
             raise OtherSettings(f"{path} evaluated another actor or other configurations")
         return records, extra
 

@@ -375,7 +375,7 @@ def main(argv=None):
         parser.error(f"the folder of {args.out} does not exist")
     try:
         graph, header = checkpoint_graph(args.checkpoint, args.which, args.readout)
-    except (UnreadableFile, ValueError) as err:
+    except ValueError as err:          # UnreadableFile among them
         parser.error(str(err))
     if graph is None:
         parser.error(f"{args.checkpoint} is a checkpoint of the {header['meta']['agent']!r} agent, whose "

@@ -9,6 +9,7 @@ import os
 
 from snnrl.experiments import AGENTS
 from snnrl.files import write_atomic
+from snnrl.metrics import BUDGET_MINUTES, REFERENCE_SPEED
 
 PAPER = {  # Tables 1 and 2 of the paper: (mean, std)
     "reach": {"hybrid": {"success": (0.974, 0.040), "time": (1.710, 0.380)},
@@ -273,8 +274,8 @@ def timing_text(metrics):
     if metrics.get("machine_speed"):
         text += (f" on a machine that steps reach at {metrics['machine_speed']:,.0f} control steps/s on "
                  f"one core (measured before the trainings; wall times scale with it): "
-                 f"{metrics['normalised_minutes']:.1f} normalised minutes (wall x S / 12,000), against a "
-                 f"budget of 30 normalised minutes ({metrics['budget_minutes']:.1f} min here)")
+                 f"{metrics['normalised_minutes']:.1f} normalised minutes (wall x S / {REFERENCE_SPEED:,}), "
+                 f"against a budget of {BUDGET_MINUTES} normalised minutes ({metrics['budget_minutes']:.1f} min here)")
     return text
 
 

@@ -224,7 +224,8 @@ def test_write_views_shows_the_evaluations_first_trial():
     options = animate.view_options("reach")
     rng = np.random.default_rng([0, 0])   # evaluate("reach", seed=0)'s generator
     assert options == jitter(EVAL_CONFIGS["reach"][0], rng)
-    assert animate.view_options("chained")["goal"] == EVAL_CONFIGS["reach"][0]["goal"]
+    chained = jitter(EVAL_CONFIGS["reach"][0], np.random.default_rng([0, 3]))   # evaluate_chained(seed=0)'s
+    assert animate.view_options("chained") == chained != options
 
 
 def test_frame_step_keeps_gifs_short():

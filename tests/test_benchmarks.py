@@ -84,16 +84,36 @@ def test_ab_and_peer_run():
     assert "snnrl DDPG:" in out and ("ratio snnrl / SB3" in out or "not available" in out)
 
 
-def test_the_seed_study_scores_a_run_as_its_own_metrics(reach_run):
-    """benchmarks/seeds.py at the run's own seed count gives metrics.json's entries."""
-    folder, _ = reach_run
-    metrics = json.loads((folder / "metrics.json").read_text())
-    scored = load("seeds").score(folder, "reach", 1)
-    assert set(scored) == {"reach", "reach_plain"}
-    for key, (entries, comparison) in scored.items():
-        assert comparison == metrics["comparison"][key]
-        for agent, entry in entries.items():
-            for field in ("success_mean", "success_ci", "time_ci", "seed_success"):
-                assert entry[field] == metrics[key][agent][field], (key, agent, field)
-    assert load("seeds").score(folder, "reach", 2) == {}
-    assert "fewer than 2 seeds" in run("seeds.py", "--out", str(folder), "--counts", "1,2")
+def test_the_seed_study_scores_a_run_as_its_own_metrics(tmp_path):
+    """benchmarks/seeds.py on a run's evaluation records gives what metrics.json holds for
+    the same seeds (snnrl.metrics: the same scores and the same interval generators)."""
+    from snnrl.experiments import PLAIN_VARIANTS
+    from snnrl.jobs import job_path
+    from snnrl.metrics import comparison_metrics, task_metrics
+    from snnrl.records import save_records
+    draw = np.random.default_rng(5)
+    runs = {}
+    (tmp_path / "evals").mkdir()
+    for key, labels in (("reach", {"hybrid": "hybrid", "ddpg": "ddpg"}),
+                        ("reach_plain", {a: label for label, a in PLAIN_VARIANTS.items()})):
+        for agent, label in labels.items():
+            for seed in range(4):
+                records = [[{"success": bool(s), "event": "goal" if s else "timeout",
+                             "time": float(draw.uniform(1, 2)) if s else None, "path": np.zeros((2, 2), np.float32)}
+                            for s in draw.random(3) < 0.7] for _ in range(10)]
+                save_records(job_path(tmp_path, "evals", "reach", label, seed), records)
+                runs.setdefault((key, agent), []).append({"records": records, "extra": {}})
+    seeds = load("seeds")
+    for k in (2, 3, 4):
+        scored = seeds.score(tmp_path, "reach", k)
+        assert set(scored) == {"reach", "reach_plain"}
+        for key, (entries, comparison) in scored.items():
+            picked = {(key, a): runs[(key, a)][:k] for a in ("hybrid", "ddpg")}
+            assert comparison == comparison_metrics(picked, key) and comparison["difference_ci"]
+            for agent, entry in entries.items():
+                expected = task_metrics(picked[(key, agent)], (key, agent))
+                for field in ("success_mean", "success_ci", "time_ci", "seed_success"):
+                    assert entry[field] == expected[field], (k, key, agent, field)
+    assert seeds.score(tmp_path, "reach", 5) == {}
+    out = run("seeds.py", "--out", str(tmp_path), "--counts", "3,5")
+    assert "| default | 3 |" in out and "fewer than 5 seeds" in out

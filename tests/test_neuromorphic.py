@@ -193,7 +193,7 @@ REFUSALS = {
     "a branch": (set_edges(lambda e: e + [("fc0", "lif1")]), ["edges", "'fc0'", "two outgoing"]),
     "a merge": (set_edges(lambda e: e + [("output", "lif0")]), ["edges", "'lif0'", "two incoming"]),
     "a missing edge": (set_edges(lambda e: e[:2] + e[3:]), ["edges", "not a chain"]),
-    "a cycle": (set_edges(lambda e: e + [("lif2", "fc1")]), ["edges"]),
+    "a cycle": (set_edges(lambda e: e + [("output", "input")]), ["edges", "not a chain", "'input'"]),
     "an edge to nowhere": (set_edges(lambda e: e + [("lif2", "ghost")]), ["edges", "'ghost'"]),
     "no timesteps": (set_metadata(timesteps=None), ["metadata", "timesteps"]),
     "an unknown encoding": (set_metadata(encoding="latency"), ["metadata", "encoding", "latency"]),

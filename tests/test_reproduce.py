@@ -3,9 +3,7 @@ on tiny budgets, its outputs and their layout, determinism, resuming, and bad fl
 
 import functools
 import json
-import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest

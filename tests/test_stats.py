@@ -81,8 +81,9 @@ def test_probability_of_improvement_counts_ties_half_per_environment():
 
 
 def test_time_interval_pools_the_successful_trials():
-    sums, counts = np.array([[2.0, 3.0], [2.0, 3.0]]), np.array([[2.0, 3.0], [2.0, 3.0]])
-    assert stats.time_interval(sums, counts, rng()) == [1.0, 1.0]   # every success took 1 s
+    sums, counts = np.array([[1.0, 10.0], [1.0, 10.0]]), np.array([[1.0, 2.0], [1.0, 2.0]])
+    # pooled: (1 + 10) s over 3 successes, not the mean of the cells' means (1 s and 5 s)
+    assert stats.time_interval(sums, counts, rng()) == pytest.approx([11 / 3, 11 / 3])
     assert stats.time_interval(np.zeros((2, 2)), np.zeros((2, 2)), rng()) is None   # none succeeded
 
 
