@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from snnrl import world as W
-from snnrl.tasks import TASKS, make_env
+from snnrl.tasks import make_env, trained_tasks
 
 
 def bare_substeps(n):
@@ -49,7 +49,7 @@ def main():
     args = parser.parse_args()
     rate = bare_substeps(args.steps * W.SUBSTEPS // 4)
     print(f"bare pymunk, box held: {rate:,.0f} substeps/s = {rate / W.SUBSTEPS:,.0f} control steps/s")
-    for task in TASKS:
+    for task in trained_tasks():
         with_resets, without, reset_ms = control_steps(task, args.steps)
         print(f"{task:>10}: {with_resets:,.0f} control steps/s with resets "
               f"({without:,.0f} without; reset {reset_ms:.2f} ms)")

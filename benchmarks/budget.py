@@ -3,7 +3,7 @@
     python benchmarks/budget.py [--metrics PATH]
 
 Measures S, reach control steps/s on one core, as reproduce.py does before its
-trainings (reproduce.machine_speed), and prints the budget 30 min x 12,000 / S. Given a
+trainings (snnrl.run.plan.machine_speed), and prints the budget 30 min x 12,000 / S. Given a
 run's metrics.json, prints its wall minutes and its normalised minutes, wall minutes x
 S / 12,000 with the S the run measured itself (metrics.json "machine_speed"), against
 the budget's 30 normalised minutes.
@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from reproduce import machine_speed  # noqa: E402
-from snnrl.metrics import BUDGET_MINUTES, REFERENCE_SPEED  # noqa: E402  (SPEC §8)
+from snnrl.run.plan import machine_speed  # noqa: E402
+from snnrl.results.metrics import BUDGET_MINUTES, REFERENCE_SPEED  # noqa: E402  (SPEC §8)
 
 
 def normalised(wall_minutes, speed):
@@ -29,7 +29,7 @@ def main():
     parser.add_argument("--metrics", help="a full run's metrics.json")
     args = parser.parse_args()
     speed = machine_speed()
-    print(f"S = {speed:,.0f} reach control steps/s on one core (reproduce.machine_speed); "
+    print(f"S = {speed:,.0f} reach control steps/s on one core (snnrl.run.plan.machine_speed); "
           f"load average {os.getloadavg()[0]:.2f}")
     print(f"budget: {BUDGET_MINUTES} min x {REFERENCE_SPEED:,} / S = {BUDGET_MINUTES * REFERENCE_SPEED / speed:.1f} "
           "min on this machine")

@@ -6,7 +6,7 @@ left the numbers bit for bit as they were.
 Trains each (task, agent) for seed 0 with the default sizes and a short budget
 (`--episodes` per training environment, warm-up 200 steps, a check every 3 episodes)
 and prints one line per training: a digest of the final actor's weights
-(snnrl.records.digest), a digest of the checks and of the training curve, the
+(snnrl.run.formats.digest), a digest of the checks and of the training curve, the
 environment steps and updates. Equal lines before and after a change: the same bits.
 """
 
@@ -17,7 +17,7 @@ import time
 
 from snnrl.ddpg import DDPGConfig
 from snnrl.experiments import Protocol, train
-from snnrl.records import digest
+from snnrl.run.formats import digest
 
 
 def short_protocol(episodes):

@@ -3,7 +3,7 @@ one machine: ms per environment step of training, and success by snnrl's own eva
 
     python benchmarks/peer.py [--steps N] [--chunk N] [--trials N] [--envs N] [--seed N]
 
-Both train on snnrl/Reach-v0's training environments (TRAIN_CONFIGS["reach"] in turn,
+Both train on snnrl/Reach-v0's training environments (TASKS["reach"].train in turn,
 jittered, as snnrl.experiments.train does) for the same `--steps` environment steps,
 in alternating chunks of `--chunk` steps (a shared machine's speed comes and goes: both
 meet it alike)
@@ -25,9 +25,9 @@ import types
 import numpy as np
 
 from snnrl.blas import set_threads
-from snnrl.configs import EVAL_CONFIGS, TRAIN_CONFIGS, jitter
+from snnrl.placements import jitter
 from snnrl.experiments import Protocol, evaluate, make_agent, summarise
-from snnrl.tasks import make_env
+from snnrl.tasks import TASKS, make_env
 
 TASK = "reach"
 
@@ -40,10 +40,10 @@ class SnnrlTraining:
         self.agent = make_agent(TASK, "ddpg", Protocol(), agent_rng)
         self.env = make_env(TASK, seed=int(env_rng.integers(2 ** 31)))
         self.episode = 0
-        self.obs, _ = self.env.reset(options=jitter(TRAIN_CONFIGS[TASK][0], self.jitter_rng))
+        self.obs, _ = self.env.reset(options=jitter(TASKS[TASK].train[0], self.jitter_rng))
 
     def run(self, steps):
-        agent, env, configs = self.agent, self.env, TRAIN_CONFIGS[TASK]
+        agent, env, configs = self.agent, self.env, TASKS[TASK].train
         for _ in range(steps):
             action = agent.act(self.obs, explore=True)
             next_obs, reward, terminated, truncated, _ = env.step(action)
@@ -77,7 +77,7 @@ def sb3_model(seed):
             self.rng, self.episode = rng, 0
 
         def reset(self, *, seed=None, options=None):
-            options = jitter(TRAIN_CONFIGS[TASK][self.episode % len(TRAIN_CONFIGS[TASK])], self.rng)
+            options = jitter(TASKS[TASK].train[self.episode % len(TASKS[TASK].train)], self.rng)
             self.episode += 1
             return self.env.reset(seed=seed, options=options)
 
@@ -137,7 +137,7 @@ def main():
     parser.add_argument("--trials", type=int, default=50, help="evaluation trials per environment")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--chunk", type=int, default=1000, help="steps per turn")
-    parser.add_argument("--envs", type=int, default=len(EVAL_CONFIGS[TASK]), help="evaluation environments")
+    parser.add_argument("--envs", type=int, default=len(TASKS[TASK].evaluation), help="evaluation environments")
     args = parser.parse_args()
     set_threads(1)
     ours, model = SnnrlTraining(args.seed), sb3_model(args.seed)
@@ -161,7 +161,7 @@ def main():
         print(f"ratio snnrl / SB3: {seconds['snnrl'] / seconds['sb3']:.2f}")
     for name, actor in (("snnrl DDPG", ours.agent.actor), ("SB3 TD3", model and SB3Actor(model))):
         if actor is not None:
-            s = summarise(evaluate(TASK, actor, args.trials, args.seed, EVAL_CONFIGS[TASK][:args.envs]))
+            s = summarise(evaluate(TASK, actor, args.trials, args.seed, TASKS[TASK].evaluation[:args.envs]))
             print(f"{name}: success {s['success_mean']:.3f} ± {s['success_std']:.3f} "
                   f"(snnrl's evaluation, {args.trials} trials x {args.envs} environments)")
 

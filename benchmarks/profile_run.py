@@ -47,12 +47,13 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import floor  # noqa: E402  (benchmarks/floor.py: the products of an update)
 
-from snnrl import ddpg, env, experiments, lif, optim, records  # noqa: E402
+from snnrl import ddpg, env, experiments, lif, optim
+from snnrl.run import formats as records  # noqa: E402
 from snnrl.blas import single_thread  # noqa: E402
-from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS  # noqa: E402
+from snnrl.tasks import TASKS, trained_tasks  # noqa: E402
 from snnrl.ddpg import DDPGConfig  # noqa: E402
 from snnrl.experiments import AGENTS, Protocol  # noqa: E402
-from snnrl.jobs import job_path  # noqa: E402
+from snnrl.run.jobs import job_path  # noqa: E402
 SEEDS = 3
 # A full default run's counts per seed when no --metrics is given: 80e3a4b's run of
 # 2026-12-16 (S 10,333), its metrics.json "training" entries.
@@ -148,30 +149,30 @@ def trained_actor(results_dir, task, agent, fallback):
     """The seed-0 best actor of a run's checkpoint folder, or `fallback`'s weights."""
     if results_dir:
         path = job_path(results_dir, "checkpoints", task, agent, 0)
-        return experiments.actor_from_checkpoint(path, "best", np.random.default_rng(0))[0]
+        return records.actor_from_checkpoint(path, "best", np.random.default_rng(0))[0]
     return experiments.load_actor(task, agent, fallback["best_actor"], Protocol(), np.random.default_rng(0))
 
 
 def evaluation_seconds(task, actor, trials=None, envs=2):
     """Seconds of one full evaluation (10 environments x the trials), from `envs`."""
     start = time.perf_counter()
-    experiments.evaluate(task, actor, trials, configs=EVAL_CONFIGS[task][:envs])
-    return (time.perf_counter() - start) * len(EVAL_CONFIGS[task]) / envs
+    experiments.evaluate(task, actor, trials, configs=TASKS[task].evaluation[:envs])
+    return (time.perf_counter() - start) * len(TASKS[task].evaluation) / envs
 
 
 def chained_seconds(reach_actor, transfer_actor, trials=None, envs=2):
     start = time.perf_counter()
     experiments.evaluate_chained(reach_actor, transfer_actor, trials or Protocol().chained_trials,
-                                 configs=EVAL_CONFIGS["reach"][:envs])
-    return (time.perf_counter() - start) * len(EVAL_CONFIGS["reach"]) / envs
+                                 configs=TASKS["reach"].evaluation[:envs])
+    return (time.perf_counter() - start) * len(TASKS["reach"].evaluation) / envs
 
 
 def file_seconds(result, task, trials=None):
     """Seconds to write one training checkpoint and one evaluation record set."""
     actor = experiments.load_actor(task, result["agent"], result["best_actor"], Protocol(),
                                    np.random.default_rng(0))
-    evals = experiments.evaluate(task, actor, trials, configs=EVAL_CONFIGS[task][:1]) \
-        * len(EVAL_CONFIGS[task])
+    evals = experiments.evaluate(task, actor, trials, configs=TASKS[task].evaluation[:1]) \
+        * len(TASKS[task].evaluation)
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         records.save_training(Path(folder) / "t.npz", result, Protocol())
@@ -186,7 +187,7 @@ def counts(metrics_path):
         return RECORDED
     metrics = json.loads(Path(metrics_path).read_text())
     return {(t, a): {k: metrics[t][a]["training"][k] for k in ("env_steps", "updates")}
-            for t in TASKS for a in AGENTS}
+            for t in trained_tasks() for a in AGENTS}
 
 
 @single_thread()
@@ -195,7 +196,7 @@ def main():
     parser.add_argument("--metrics", help="a full run's metrics.json (its training counts)")
     parser.add_argument("--results", help="a run's output folder: evaluate its trained actors")
     parser.add_argument("--episodes", type=int, default=4, help="episodes per training environment")
-    parser.add_argument("--tasks", default=",".join(TASKS), help="a part of the run only")
+    parser.add_argument("--tasks", default=",".join(trained_tasks()), help="a part of the run only")
     parser.add_argument("--agents", default=",".join(AGENTS), help="a part of the run only")
     parser.add_argument("--trials", type=int, help="evaluation trials per environment")
     args = parser.parse_args()
@@ -219,7 +220,7 @@ def main():
                                                           - unit["adam"])
             for part in ("act", "env", "other"):
                 table[{"act": "acting", "env": "environment", "other": "other"}[part]] += steps * unit[part]
-            episodes = protocol.episodes_per_env * len(TRAIN_CONFIGS[task])
+            episodes = protocol.episodes_per_env * len(TASKS[task].train)
             table["checks"] += SEEDS * (episodes // protocol.select_every) * 2 * unit["check"]
             print(f"[{task} {agent}] per update {unit['update'] * 1e3:.2f} ms (products "
                   f"{products * 1e3:.2f}, LIF {unit['lif'] * 1e3:.2f}, Adam {unit['adam'] * 1e3:.2f}), "

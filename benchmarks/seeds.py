@@ -4,10 +4,10 @@
 
 Not a timing. Reads a run's evaluation records (<out>/evals/<task>-<label>-seed<s>.npz,
 e.g. from `python reproduce.py --only reach --seeds 10`) and, for each count k, scores
-seeds 0..k-1 as a k-seed run would (snnrl.metrics with the same interval generators):
+seeds 0..k-1 as a k-seed run would (snnrl.results.metrics with the same interval generators):
 per agent the success with its 95% interval and the interval's width, and hybrid against
 DDPG, for the default (stabilised) agents and the paper's algorithm (plain DDPG). At the
-run's own seed count the numbers equal its metrics.json. One seed has no interval (snnrl.stats).
+run's own seed count the numbers equal its metrics.json. One seed has no interval (snnrl.results.stats).
 """
 
 import argparse
@@ -15,13 +15,13 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from snnrl.experiments import AGENTS, PLAIN_VARIANTS  # noqa: E402
-from snnrl.jobs import job_path  # noqa: E402
-from snnrl.metrics import comparison_metrics, task_metrics  # noqa: E402
-from snnrl.records import load_records  # noqa: E402
-from snnrl.report import ci  # noqa: E402
+from snnrl.experiments import AGENTS, plain_variants  # noqa: E402
+from snnrl.run.jobs import job_path  # noqa: E402
+from snnrl.results.metrics import comparison_metrics, task_metrics  # noqa: E402
+from snnrl.run.formats import load_records  # noqa: E402
+from snnrl.results.report import ci  # noqa: E402
 
-PLAIN_LABEL = {agent: label for label, agent in PLAIN_VARIANTS.items()}
+PLAIN_LABEL = {agent: label for label, agent in plain_variants().items()}
 
 
 def seed_runs(out, task, label):

@@ -50,7 +50,7 @@ import numpy as np                                                     # noqa: E
 import snnrl                                                           # noqa: E402
 import snnrl.experiments as E                                          # noqa: E402
 import snnrl.tasks                                                     # noqa: E402
-from snnrl.configs import EVAL_CONFIGS, TRAIN_CONFIGS, sample_config   # noqa: E402
+from snnrl.tasks import TASKS, sample_placement, trained_tasks   # noqa: E402
 
 VALIDATION_SEED, VALIDATION_SIZE = 777, 30
 LOW_START_SEED, LOW_START_SIZE = 778, 20
@@ -62,7 +62,7 @@ QUICK = {"actor_hidden": (16,), "ddpg": {"critic_hidden": (16,), "batch_size": 1
 # ---- the held-out configuration sets ----------------------------------------------------
 
 def _far_from_known_boxes(config, task):
-    boxes = [c["box"][:2] for c in TRAIN_CONFIGS[task] + EVAL_CONFIGS[task]]
+    boxes = [c["box"][:2] for c in TASKS[task].train + TASKS[task].evaluation]
     return min(math.dist(config["box"][:2], b) for b in boxes) >= SEPARATION
 
 
@@ -77,7 +77,7 @@ def _sample_set(task, seed, size, keep):
     rng = np.random.default_rng(seed)
     configs = []
     while len(configs) < size:
-        config = sample_config(task, rng)
+        config = sample_placement(task, rng)
         if _far_from_known_boxes(config, task) and keep(config):
             configs.append(config)
     return configs
@@ -92,7 +92,7 @@ def validation_configs(task="reach"):
 def low_start_configs(task="reach"):
     """20 configurations from seed 778 with D_y < D_x / 2, the same separation; none for
     a task whose gripper does not start apart from the box (transfer)."""
-    if "start" not in TRAIN_CONFIGS[task][0]:
+    if "start" not in TASKS[task].train[0]:
         return []
     return _sample_set(task, LOW_START_SEED, LOW_START_SIZE, _is_low_start)
 
@@ -292,7 +292,7 @@ def parse_args(argv):
     parser.add_argument("--variant", type=parse_variant, required=True, help="JSON object of changes")
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("3-14"),
                         help="tuning seeds, e.g. 3-14 (default); never the reported 0-2")
-    parser.add_argument("--task", choices=list(TRAIN_CONFIGS), default="reach")
+    parser.add_argument("--task", choices=trained_tasks(), default="reach")
     parser.add_argument("--agent", choices=list(E.AGENTS), default="hybrid")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel processes")
     parser.add_argument("--episodes", type=int, help="episodes per training environment (default the paper's 100)")

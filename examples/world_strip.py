@@ -14,7 +14,7 @@ import sys
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from snnrl.plots import save
+from snnrl.results.figures import save
 from snnrl.scene import render_world
 from snnrl.world import CONTROL_DT, MAX_SPEED, World, clip
 

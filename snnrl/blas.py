@@ -16,7 +16,6 @@ from contextlib import contextmanager
 
 import numpy as np
 
-THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 _PREFIXES, _SUFFIXES = ("openblas_", "scipy_openblas_"), ("", "64_")   # plain and numpy's wheels
 _library = None
 
@@ -58,7 +57,8 @@ def threads():
 
 
 def set_threads(n):
-    """Set the pool's size; False where BLAS is not OpenBLAS (see pin_environment)."""
+    """Set the pool's size; False where BLAS is not OpenBLAS (reproduce.py also sets the
+    environment variables, before numpy loads BLAS)."""
     if not _openblas():
         return False
     _call("set_num_threads", None, ctypes.c_int(int(n)))
@@ -75,12 +75,6 @@ def single_thread():
     finally:
         if before:
             set_threads(before)
-
-
-def pin_environment():
-    """One thread for every BLAS loaded from now on in this process and its children."""
-    for name in THREAD_VARIABLES:
-        os.environ[name] = "1"
 
 
 def info():

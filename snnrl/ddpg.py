@@ -18,7 +18,7 @@ from snnrl.autograd import Tensor, no_grad
 from snnrl.files import read_npz, save_npz
 from snnrl.nets import MLP
 from snnrl.optim import Adam, flatten
-from snnrl.settings import at_least, check_fields, fraction, positive_int, whole, widths
+from snnrl.validate import at_least, check_fields, fraction, positive_int, whole, widths
 
 # The four options that make TD3 of DDPG, switched off (`DDPGConfig.plain()`).
 PLAIN = dict(twin_critics=False, target_noise=0.0, policy_delay=1, preact_penalty=0.0)

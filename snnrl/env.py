@@ -1,4 +1,4 @@
-"""What the three tasks share (SPEC §4): Gymnasium's reset / step / info / render without
+"""What the three tasks share (design §4): Gymnasium's reset / step / info / render without
 importing gymnasium, the spaces, the checks on actions and reset options, and the
 normalisation of observations into [-1, 1]. The tasks themselves (observations,
 rewards, ends) are in snnrl.tasks.
@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 
-from snnrl.configs import sample_config
+from snnrl.placements import sample
 from snnrl.world import CONTROL_DT, MAX_SPEED, OPENING_MAX, X_RANGE, Y_RANGE, World, clip, collinearity
 
-# ---- observation normalisation (SPEC §4) ------------------------------------------------
+# ---- observation normalisation (design §4) ------------------------------------------------
 
 DIST_KNEE = 0.003                                # m, where the log compression bends
 DIST_FULL = 1.0                                  # m, distance mapped to 1
@@ -47,12 +47,12 @@ def pos_y(y):
 
 
 def sign(v):
-    """-1, 0, +1 (SPEC §2.7)."""
+    """-1, 0, +1 (design §2.7)."""
     return float((v > 0.0) - (v < 0.0))
 
 
 def angle(dy, dx):
-    """atan2(dy, dx) / pi in [-1, 1] (SPEC §2.7)."""
+    """atan2(dy, dx) / pi in [-1, 1] (design §2.7)."""
     return math.atan2(dy, dx) / math.pi
 
 
@@ -102,8 +102,10 @@ class GantryEnv:
     task = None
     obs_dim = act_dim = 0
     obs_names = ()                # the observation's entries, as the paper names them
-    max_episode_steps_default = None
-    option_keys = ("start", "box", "goal")
+    max_episode_steps_default = None   # the time limit, in control steps
+    option_keys = ("start", "box", "goal")   # without "start": the gripper starts at the box
+    ignored_rewards = ()          # RewardConfig fields the task does not read
+    extra_settings = {}           # what else shapes the task besides the code (tasks.env_settings)
     option_hint = ""
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_DT))}
     render_mode = "rgb_array"
@@ -118,7 +120,7 @@ class GantryEnv:
         self._done = True
 
     def reset(self, seed=None, options=None):
-        """Start an episode; options may place a configuration exactly (SPEC §4)."""
+        """Start an episode; options may place a configuration exactly (design §4)."""
         self._done = True             # until the new episode is set up
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -127,7 +129,7 @@ class GantryEnv:
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)} for {self.task}; "
                              f"valid: {', '.join(self.option_keys)}{self.option_hint}")
-        self._setup(options)          # builds a new world (SPEC §3: rebuild on reset)
+        self._setup(options)          # builds a new world (design §3: rebuild on reset)
         self._steps = 0
         self._done = False
         self._sense()
@@ -137,7 +139,7 @@ class GantryEnv:
         """The configuration: the options' values where given (validated), sampled otherwise."""
         given = {key: check_point(key, options[key], 3 if key == "box" else 2)
                  for key in ("start", "box", "goal") if key in options}
-        return sample_config(self.task, self._rng, **given)
+        return sample(self._rng, "start" in self.option_keys, **given)
 
     def _open_world(self, options):
         """A new world with the gripper open at the configuration's start (reach, end_to_end)."""
@@ -179,7 +181,7 @@ class GantryEnv:
 
         c = 1/2 |det[[l - b], [b - r]]| (Eq. 2); 2c / |l - r| is the box centre's distance
         from the fingertip line, and "c = 0" is that distance within the collinear band,
-        c <= 1/2 |l - r| band (SPEC §2.5)."""
+        c <= 1/2 |l - r| band (design §2.5)."""
         w = self.world
         self.collinearity = collinearity(w.left_xy, w.right_xy, w.box_pose)
         self.finger_span = math.dist(w.left_xy, w.right_xy)
@@ -193,11 +195,6 @@ class GantryEnv:
                 "goal_xy": self.goal, "opening": w.opening, "contact": w.contact,
                 "collinear": self.collinear, "success": success, "event": event,
                 "time": self._steps * CONTROL_DT}
-
-    def draw(self, ax):
-        """Draw the scene and the goal on a matplotlib Axes."""
-        from snnrl.scene import draw_world
-        draw_world(ax, self.world, goal=self.goal)
 
     def render(self):
         """RGB uint8 array (H, W, 3) of the scene with the goal."""

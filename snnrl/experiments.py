@@ -1,11 +1,12 @@
-"""The experimental protocol (SPEC §7): train an agent on a task's training
+"""The experimental protocol (design §7): train an agent on a task's training
 environments, pick its checkpoint, evaluate it on the 10 evaluation environments, and
 chain reach -> scripted grasp -> transfer in one episode.
 
-Two agents: "hybrid" (spiking actor, deep critic: the paper's) and "ddpg" (deep actor,
-deep critic: classical DDPG). Both are trained by the same `DDPG` class with the same
-settings; only the actor differs. The files of a run are snnrl.records', its jobs
-snnrl.jobs'.
+The agent registry (snnrl.registry.Agent), declared here: "hybrid" (spiking actor, deep
+critic: the paper's) and "ddpg" (deep actor, deep critic: classical DDPG), and the
+comparison the tables draw, hybrid against DDPG. Every agent is trained by the same
+`DDPG` class with the same settings; only the actor differs. The tasks are declared in
+snnrl.tasks; a run's files and jobs are snnrl.run's.
 """
 
 import time
@@ -14,21 +15,43 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from snnrl.autograd import no_grad
-from snnrl.configs import EVAL_CONFIGS, GENERALISATION_SIZE, LOW_STARTS, TASKS, TRAIN_CONFIGS, jitter
-from snnrl.blas import single_thread
 from snnrl.ddpg import DDPG, PLAIN, DDPGConfig
 from snnrl.lif import DECODINGS, ENCODINGS, SpikingActor
 from snnrl.nets import MLP
-from snnrl.records import read_training
-from snnrl.settings import check_fields, positive_int, widths
-from snnrl.tasks import make_env
+from snnrl.placements import GENERALISATION_SIZE, jitter
+from snnrl.registry import AGENTS, COMPARISONS, Agent, Comparison, agent_of, register  # noqa: F401
+from snnrl.blas import single_thread
+from snnrl.tasks import TASKS, make_env, task_of, trained_tasks
+from snnrl.validate import check_fields, positive_int, widths
 
-AGENTS = ("hybrid", "ddpg")
-EVAL_TRIALS = {"reach": 50, "transfer": 17, "end_to_end": 50}   # §4.1, §4.2; SPEC §7
-# The paper's algorithm, plain DDPG (Lillicrap et al.; Tang et al. for the spiking actor),
-# trained beside the stabilised default on these tasks in every run: label -> agent.
-PLAIN_VARIANTS = {"hybrid-plain": "hybrid", "ddpg-plain": "ddpg"}
-PLAIN_TASKS = ("reach", "transfer")
+
+# ---- the agents ----------------------------------------------------------------------------
+
+def spiking_actor(obs_dim, act_dim, protocol, rng):
+    """The hybrid agent's actor: LIF layers trained by STBP (lif.SpikingActor; §3)."""
+    return SpikingActor(obs_dim, act_dim, protocol.actor_hidden, protocol.timesteps,
+                        protocol.encoding, rng=rng, decoding=protocol.decoding)
+
+
+def deep_actor(obs_dim, act_dim, protocol, rng):
+    """Classical DDPG's actor: an MLP with ReLU hidden layers and a tanh output."""
+    return MLP((obs_dim,) + tuple(protocol.actor_hidden) + (act_dim,), "relu", "tanh", rng=rng)
+
+
+register(Agent("hybrid", spiking_actor, "Hybrid DDPG", short="hybrid", noun="the hybrid agent",
+               kind="spiking", color="tab:blue", training_cost=2.0))   # a hybrid update costs ~2x
+register(Agent("ddpg", deep_actor, "DDPG", short="DDPG", noun="classical DDPG", kind="mlp",
+               color="tab:orange"))
+register(Comparison("hybrid", "ddpg", claim="the paper's claim that the hybrid agent beats classical DDPG"))
+
+
+def plain_variants(agents=None):
+    """The paper's algorithm, plain DDPG (Lillicrap et al.; Tang et al. for the spiking
+    actor), trained beside the stabilised default on the tasks declared `plain`:
+    {label: agent}."""
+    return {f"{a}-plain": a for a in (agents or AGENTS)}
+
+
 WHITE_NOISE = {"noise_theta": 0.0, "noise_start": 0.5}         # the former default noise
 # Variants of reach trained beside the main agents (reproduce.py --ablations):
 # label -> (agent, changes for ablation_protocol)
@@ -40,49 +63,52 @@ ABLATIONS = {
 
 
 def _per_task(value):
-    return isinstance(value, dict) and set(value) == set(TASKS) and all(map(positive_int, value.values()))
+    return isinstance(value, dict) and set(value) == set(trained_tasks()) and all(map(positive_int, value.values()))
 
 
 @dataclass
 class Protocol:
-    """Settings of a run (SPEC §2.10, §7). (*) marks a default that departs from the paper
+    """Settings of a run (design §2.10, §7). (*) marks a default that departs from the paper
     or Tang et al.; docs/tuning.md holds the measurements behind each choice."""
 
     episodes_per_env: int = 100
-    """training episodes per training environment (§3.2, SPEC §2.10)"""
-    eval_trials: dict = field(default_factory=lambda: dict(EVAL_TRIALS))
-    """trials per evaluation environment, per task (§4.1, §4.2, SPEC §7)"""
+    """training episodes per training environment (§3.2, design §2.10)"""
+    eval_trials: dict = field(default_factory=lambda: {t: TASKS[t].trials for t in trained_tasks()})
+    """trials per evaluation environment, per trained task (its declaration's: §4.1, §4.2, design §7)"""
     chained_trials: int = 50
-    """trials per environment of the chained evaluation (beyond the paper; as end_to_end's)"""
+    """trials per environment of the chained evaluations (beyond the paper; as end_to_end's)"""
     generalisation_configs: int = 100
-    """how many of configs.GENERALISATION_CONFIGS the best-check actors meet (SPEC §13)"""
+    """how many of a task's generalisation placements the best-check actors meet (design §13)"""
     generalisation_trials: int = 3
-    """trials per generalisation configuration (SPEC §13)"""
+    """trials per generalisation configuration (design §13)"""
     actor_hidden: tuple = (256, 256)
-    """hidden widths of either actor (*) Tang et al.: 256-256-256 (SPEC §5: sizes for 2 cores)"""
+    """hidden widths of either actor (*) Tang et al.: 256-256-256 (design §5: sizes for 2 cores)"""
     timesteps: int = 5
     """the spiking actor's T (Tang et al.: 5)"""
     encoding: str = "deterministic"
     """input spikes (*) Tang et al.: "bernoulli", whose noise costs reach its precision
-    (SPEC §6; docs/tuning.md#input-encoding)"""
+    (design §6; docs/tuning.md#input-encoding)"""
     decoding: str = "population"
     """output decoding (*) Tang et al.: "rate"; PopSAN's learned readout of 10 neurons per
-    action (SPEC §6; docs/tuning.md#output-decoding)"""
+    action (design §6; docs/tuning.md#output-decoding)"""
     select_every: int = 10
-    """episodes between noise-free checks; the best check's weights are evaluated (SPEC §6;
+    """episodes between noise-free checks; the best check's weights are evaluated (design §6;
     docs/tuning.md#checkpoint-selection)"""
     select_trials: int = 3
     """jittered trials per training environment, and per low start, in each check"""
-    update_every: dict = field(default_factory=lambda: {"reach": 1, "transfer": 1, "end_to_end": 16})
-    """environment steps per gradient update, per task (*) Tang et al.: 1; end_to_end's failing
-    episodes run to the time limit (docs/tuning.md#updates-per-step)"""
+    update_every: dict = field(default_factory=lambda: {t: TASKS[t].update_every for t in trained_tasks()})
+    """environment steps per gradient update, per trained task, its declaration's (*) Tang et
+    al.: 1; end_to_end's failing episodes run to the time limit (docs/tuning.md#updates-per-step)"""
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
     """the DDPG hyperparameters, the same for both agents"""
 
     def __post_init__(self):
+        # a dict per task may name some tasks only: the others keep their declaration's value
+        self.eval_trials = {**{t: TASKS[t].trials for t in trained_tasks()}, **self.eval_trials}
+        self.update_every = {**{t: TASKS[t].update_every for t in trained_tasks()}, **self.update_every}
         check_fields(self, {
             "episodes_per_env": (positive_int, "a positive integer"),
-            "eval_trials": (_per_task, f"a dict {{task: trials}} for {TASKS}"),
+            "eval_trials": (_per_task, f"a dict {{task: trials}} for {trained_tasks()}"),
             "chained_trials": (positive_int, "a positive integer"),
             "generalisation_configs": (lambda v: positive_int(v) and v <= GENERALISATION_SIZE,
                                        f"a positive integer up to {GENERALISATION_SIZE}"),
@@ -93,12 +119,25 @@ class Protocol:
             "decoding": (lambda v: v in DECODINGS, f"one of {DECODINGS}"),
             "select_every": (positive_int, "a positive integer"),
             "select_trials": (positive_int, "a positive integer"),
-            "update_every": (_per_task, f"a dict {{task: steps}} for {TASKS}"),
+            "update_every": (_per_task, f"a dict {{task: steps}} for {trained_tasks()}"),
             "ddpg": (lambda v: isinstance(v, DDPGConfig), "a DDPGConfig"),
         })
 
     def to_dict(self):
         return {**asdict(self), "ddpg": self.ddpg.to_dict()}
+
+    @classmethod
+    def from_settings(cls, settings, task):
+        """The Protocol a training of task was made under, from its checkpoint's header
+        (run.formats.training_settings: no evaluation fields, update_every of task alone)."""
+        d = dict(settings)
+        d["update_every"] = {task: d["update_every"]}
+        d["actor_hidden"] = tuple(d["actor_hidden"])
+        d["ddpg"] = DDPGConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["ddpg"].items()})
+        try:
+            return cls(**d)
+        except TypeError as err:   # fields of another version of snnrl
+            raise ValueError(f"the checkpoint's protocol does not fit this version: {err}") from None
 
 
 def ablation_protocol(protocol, changes):
@@ -119,12 +158,8 @@ def check_choice(name, value, valid):
 
 
 def make_actor(agent, obs_dim, act_dim, protocol, rng):
-    """The spiking actor (hybrid) or an MLP with tanh output (classical DDPG)."""
-    check_choice("agent", agent, AGENTS)
-    if agent == "hybrid":
-        return SpikingActor(obs_dim, act_dim, protocol.actor_hidden, protocol.timesteps,
-                            protocol.encoding, rng=rng, decoding=protocol.decoding)
-    return MLP((obs_dim,) + tuple(protocol.actor_hidden) + (act_dim,), "relu", "tanh", rng=rng)
+    """The actor of `agent`, as its declaration builds it."""
+    return agent_of(agent).make_actor(obs_dim, act_dim, protocol, rng)
 
 
 def make_agent(task, agent, protocol, rng):
@@ -133,7 +168,7 @@ def make_agent(task, agent, protocol, rng):
     return DDPG(actor, env.obs_dim, env.act_dim, protocol.ddpg, rng, protocol.update_every[task])
 
 
-# ---- training (SPEC §2.10, §6, §7) ------------------------------------------------------
+# ---- training (design §2.10, §6, §7) ------------------------------------------------------
 
 def run_episode(env, learner, options):
     """One exploring training episode; every transition goes to the learner. Returns
@@ -151,8 +186,8 @@ def run_episode(env, learner, options):
 
 
 def check_order(check, low_start_check):
-    """How checks rank (SPEC §6): training-environment success, then success on the low
-    starts (configs.LOW_STARTS; a task without them: None, no tie-break), then the later
+    """How checks rank (design §6): training-environment success, then success on the low
+    starts (the task's low_starts; a task without them: None, no tie-break), then the later
     episode. Both are (episode, rate)."""
     return check[1], low_start_check[1] or 0.0, check[0]
 
@@ -181,23 +216,25 @@ class BestCheck:
 
 @single_thread()   # the same bits whatever the caller's BLAS pool (snnrl.blas)
 def train(task, agent, seed, protocol=None, progress=None):
-    """Train one agent on one task with the paper's budget (SPEC §2.10, §7).
+    """Train one agent on one task with the paper's budget (design §2.10, §7).
 
-    Episodes cycle through TRAIN_CONFIGS[task], each with the per-trial jitter of
-    SPEC §2.9. Every `select_every` episodes (and after the last) the noise-free policy
+    Episodes cycle through the task's training placements, each with the per-trial jitter of
+    design §2.9. Every `select_every` episodes (and after the last) the noise-free policy
     is checked on every training environment and on the low starts; the weights of the
-    best check are kept as the checkpoint to evaluate, as Tang et al. did (SPEC §6),
+    best check are kept as the checkpoint to evaluate, as Tang et al. did (design §6),
     beside the final weights. The checks draw random streams of their own and act
     without noise, so how often they run leaves the training as it is (with Bernoulli
     input spikes they do draw the actor's stream). `progress(dict)` is called after
     every episode.
     """
-    check_choice("task", task, TASKS)
+    declared, _ = task_of(task), agent_of(agent)
+    if not declared.trained:
+        raise ValueError(f"task {task!r} is an evaluation of trained tasks, not trained itself")
     protocol = protocol or Protocol()
     agent_rng, env_rng, jitter_rng, low_rng, check_rng = np.random.default_rng(seed).spawn(5)
     learner = make_agent(task, agent, protocol, agent_rng)
     env = make_env(task, seed=int(env_rng.integers(2 ** 31)))
-    configs = TRAIN_CONFIGS[task]
+    configs = declared.train
     episodes = protocol.episodes_per_env * len(configs)
     curve = {"return": [], "success": [], "steps": [], "event": []}
     best = BestCheck()
@@ -209,7 +246,7 @@ def train(task, agent, seed, protocol=None, progress=None):
             curve[key].append(value)
         if episode % protocol.select_every == 0 or episode == episodes:
             best.offer(episode, check_success(task, learner, configs, protocol.select_trials, check_rng),
-                       check_success(task, learner, LOW_STARTS[task], protocol.select_trials, low_rng),
+                       check_success(task, learner, declared.low_starts, protocol.select_trials, low_rng),
                        learner.actor)
         if progress:
             progress({"task": task, "agent": agent, "seed": seed, "episode": episode,
@@ -245,20 +282,7 @@ def load_actor(task, agent, state, protocol, rng):
     return actor
 
 
-def actor_from_checkpoint(path, which="best", rng=None):
-    """(actor, header) of a training checkpoint (records.save_training): its best-check
-    or final weights in an actor built as the checkpoint's protocol says."""
-    check_choice("weights", which, ("best", "final"))
-    header, best, final = read_training(path)
-    p = header["protocol"]
-    protocol = Protocol(actor_hidden=tuple(p["actor_hidden"]), timesteps=p["timesteps"],
-                        encoding=p["encoding"], decoding=p["decoding"])
-    meta = header["meta"]
-    state = best if which == "best" else final
-    return load_actor(meta["task"], meta["agent"], state, protocol, np.random.default_rng(rng)), header
-
-
-# ---- evaluation (SPEC §7, §2.8, §2.9) ---------------------------------------------------
+# ---- evaluation (design §7, §2.8, §2.9) ---------------------------------------------------
 
 class SpikeTally:
     """Spikes per layer summed over every action the spiking actor took (for energy.py)."""
@@ -301,19 +325,19 @@ def rollout(envs, actor, options, tally=None):
 
 
 def trial_rng(task, seed):
-    """The generator of the per-trial jitter of evaluate(task) or, task "chained", of
-    evaluate_chained(): its first draw is the first trial of the first environment."""
-    return np.random.default_rng([seed, len(TASKS) if task == "chained" else TASKS.index(task)])
+    """The generator of the per-trial jitter of evaluate(task) or, for a chained task, of
+    evaluate_chained(): the task's own stream; its first draw is the first trial of the
+    first environment."""
+    return np.random.default_rng([seed, task_of(task).stream])
 
 
 @single_thread()   # the same bits whatever the caller's BLAS pool (snnrl.blas)
 def evaluate(task, actor, trials=None, seed=0, configs=None, tally=None, together=False):
-    """Every evaluation environment of task x trials, each trial jittered (SPEC §2.9).
+    """Every evaluation environment of task x trials, each trial jittered (design §2.9).
     Returns a list (one per environment) of lists of trial records. `together` runs all
     configurations in one lockstep batch (many configurations of few trials each)."""
-    check_choice("task", task, TASKS)
-    configs = EVAL_CONFIGS[task] if configs is None else configs
-    trials = trials or EVAL_TRIALS[task]
+    configs = task_of(task).evaluation if configs is None else configs
+    trials = trials or task_of(task).trials
     rng = trial_rng(task, seed)
     options = [[jitter(config, rng) for _ in range(trials)] for config in configs]
     if together:
@@ -324,15 +348,17 @@ def evaluate(task, actor, trials=None, seed=0, configs=None, tally=None, togethe
 
 
 @single_thread()   # the same bits whatever the caller's BLAS pool (snnrl.blas)
-def evaluate_chained(reach_actor, transfer_actor, trials, seed=0, configs=None):
-    """Beyond the paper: reach, the scripted grasp, then transfer, in one episode, on
-    the reach evaluation environments (each has a goal). Success = the box carried to
-    the goal; time = the whole episode's simulated time, grasp included."""
-    configs = EVAL_CONFIGS["reach"] if configs is None else configs
-    rng = trial_rng("chained", seed)
+def evaluate_chained(reach_actor, transfer_actor, trials, seed=0, configs=None, task="chained"):
+    """Beyond the paper: reach, the scripted grasp, then transfer, in one episode (the
+    chain of `task`), on its evaluation environments (reach's: each has a goal). Success =
+    the box carried to the goal; time = the whole episode's simulated time, grasp included."""
+    declared = task_of(task)
+    reach, transfer = declared.chain
+    configs = declared.evaluation if configs is None else configs
+    rng = trial_rng(task, seed)
     results = []
     for config in configs:
-        reach_envs = [make_env("reach") for _ in range(trials)]
+        reach_envs = [make_env(reach) for _ in range(trials)]
         records = rollout(reach_envs, reach_actor, [jitter(config, rng) for _ in range(trials)])
         held = []
         for env, record in zip(reach_envs, records):
@@ -341,7 +367,7 @@ def evaluate_chained(reach_actor, transfer_actor, trials, seed=0, configs=None):
             elif record["success"]:
                 held.append((env, record))
         if held:
-            transfer_envs = [make_env("transfer") for _ in held]
+            transfer_envs = [make_env(transfer) for _ in held]
             options = [{"world": env.world, "goal": config["goal"]} for env, _ in held]
             for (env, record), carried in zip(held, rollout(transfer_envs, transfer_actor, options)):
                 record.update(success=carried["success"], event=carried["event"],
@@ -352,7 +378,7 @@ def evaluate_chained(reach_actor, transfer_actor, trials, seed=0, configs=None):
 
 
 def summarise(results):
-    """The paper's table entries from evaluate()'s records (SPEC §7): success per
+    """The paper's table entries from evaluate()'s records (design §7): success per
     environment, its mean and std over environments, execution time of successes."""
     per_env_success = [float(np.mean([r["success"] for r in env])) for env in results]
     times = [[r["time"] for r in env if r["success"]] for env in results]

@@ -40,7 +40,7 @@ wrapper (the wrapped env's own limit is switched off with max_episode_steps=-1),
 `gymnasium.make(id, max_episode_steps=n)` gives episodes of n steps for any n. The
 TimeLimit wrapper, not the env, then reports the truncation: info["event"] is None,
 not "timeout", at the limit. Built directly (`ReachEnv()`), the env keeps the task's
-own limit from `tasks.MAX_EPISODE_STEPS`.
+own limit (its environment's max_episode_steps_default).
 """
 
 import os
@@ -177,23 +177,17 @@ def _box(space):
     return spaces.Box(low=space.low, high=space.high, shape=space.shape, dtype=space.dtype)
 
 
-class ReachEnv(SnnrlEnv):
-    """Reach the grasp pose over the box (paper §3.1; tasks.ReachEnv)."""
-    task = "reach"
+def gym_class(task):
+    """A SnnrlEnv subclass for a declared task, named as its environment (tasks.ReachEnv ->
+    snnrl.gym.ReachEnv)."""
+    env = tasks.task_of(task).env
+    return type(env.__name__, (SnnrlEnv,), {"task": task, "__doc__": f"{env.__doc__} (snnrl.tasks.{env.__name__})",
+                                            "__module__": __name__})
 
 
-class TransferEnv(SnnrlEnv):
-    """Carry the grasped box to the goal (paper §3.2; tasks.TransferEnv)."""
-    task = "transfer"
-
-
-class EndToEndEnv(SnnrlEnv):
-    """Reach, grasp and carry in one policy (paper §5.3; tasks.EndToEndEnv)."""
-    task = "end_to_end"
-
-
-IDS = {"snnrl/Reach-v0": ReachEnv, "snnrl/Transfer-v0": TransferEnv,
-       "snnrl/EndToEnd-v0": EndToEndEnv}
+# one class per task declared with a Gymnasium id: ReachEnv, TransferEnv, EndToEndEnv, ...
+IDS = {t.gym_id: gym_class(t.name) for t in tasks.TASKS.values() if t.gym_id}
+globals().update({cls.__name__: cls for cls in IDS.values()})
 
 
 def register():
@@ -201,7 +195,7 @@ def register():
     for env_id, cls in IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point=f"snnrl.gym:{cls.__name__}",
-                               max_episode_steps=tasks.MAX_EPISODE_STEPS[cls.task],
+                               max_episode_steps=tasks.task_of(cls.task).max_episode_steps,
                                kwargs={"max_episode_steps": NO_LIMIT})
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snnrl.experiments import actor_from_checkpoint
+from snnrl.run.formats import actor_from_checkpoint
 from snnrl.files import UnreadableFile, write_atomic
 from snnrl.lif import CURRENT_DECAY, DECODINGS, ENCODINGS, V_TH, VOLTAGE_DECAY, SpikingActor
 
@@ -358,7 +358,7 @@ def describe(graph):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m snnrl.neuromorphic",
+    parser = argparse.ArgumentParser(prog="snnrl-nir",
                                      description="Export a hybrid agent's spiking actor to a NIR file (SPEC §12).")
     parser.add_argument("checkpoint", help="a training checkpoint, e.g. results/checkpoints/reach-hybrid-seed0.npz")
     parser.add_argument("out", help="the NIR file to write, e.g. reach-hybrid-seed0.nir")

@@ -1,7 +1,7 @@
 """Drawing a World with matplotlib (Agg, no pyplot state): the scene of the paper's
 Figs. 1 and 3, the frames of `render()` and of the episode animations.
 
-The table top seen from above (SPEC §2.1): the table and the joints' reach (dashed),
+The table top seen from above (design §2.1): the table and the joints' reach (dashed),
 the x rail and carriage, the y arm, the palm and fingers (blue), the mirror linkage,
 the box (pink), the grasp point (yellow +), and optionally a goal (green) and a path.
 

@@ -1,4 +1,4 @@
-"""The three tasks of the paper as Gymnasium-style environments (SPEC §4), without
+"""The three tasks of the paper as Gymnasium-style environments (design §4), without
 importing gymnasium: reach (paper §3.1), transfer (§3.2) and end_to_end (§5.3).
 
     env = make_env("reach", seed=0)
@@ -17,12 +17,12 @@ from 50 cm:
             = 0.049 at 1 mm, 0.17 at 5 mm, 0.25 at 1 cm, 0.49 at 5 cm, 0.61 at 10 cm,
               0.88 at 50 cm
     pos_x(x) = x / 0.45,  pos_y(y) = (y - 0.35) / 0.35,  vel(v) = v / 0.5 m/s,
-    angle(dy, dx) = atan2(dy, dx) / pi                        (SPEC §2.7), all clipped
+    angle(dy, dx) = atan2(dy, dx) / pi                        (design §2.7), all clipped
 
 | task       | obs | value (paper)            | normalisation                           |
 |------------|-----|--------------------------|-----------------------------------------|
 | reach      | 0   | D_x = abs(b_x - g_x)     | dist                                    |
-| (Eq. 3)    | 1   | Dir_x = sign(b_x - g_x)  | -1, 0, +1 (SPEC §2.7)                   |
+| (Eq. 3)    | 1   | Dir_x = sign(b_x - g_x)  | -1, 0, +1 (design §2.7)                   |
 |            | 2   | D_y = abs(b_y - g_y)     | dist                                    |
 |            | 3   | Dir_y = sign(b_y - g_y)  | -1, 0, +1                               |
 |            | 4   | c (Eq. 2)                | tanh(2c / abs(l - r) / 5 mm): the box   |
@@ -43,16 +43,16 @@ from 50 cm:
 
 Rewards (constants in `RewardConfig`; first matching line wins):
 
-reach, Algorithm 1 with SPEC §2.4 (corridor: D_x <= d_th; collinear: SPEC §2.5):
+reach, Algorithm 1 with design §2.4 (corridor: D_x <= d_th; collinear: design §2.5):
     corridor and collinear (the grasp pose)    -> R_goal, terminated, event "goal"
-    box knocked (SPEC §2.2)                    -> R_col,  terminated, event "collision"
+    box knocked (design §2.2)                    -> R_col,  terminated, event "collision"
     g_y < b_y - 25 mm (past the far edge)      -> R_col,  terminated, event "collision"
     otherwise  am_x (D_x(t-1) - D_x(t)) + am_y (D_y(t-1) - D_y(t)) + (gamma Phi(t) - Phi(t-1)),
                Phi = R_goal / 2 in the corridor with g_y > b_y, else 0
-transfer, Algorithm 2 with SPEC §2.3:
+transfer, Algorithm 2 with design §2.3:
     D(t) <= d_th                               -> R_goal, terminated, event "goal"
     a finger off the box 2 control steps       -> R_col,  terminated, event "drop"
-    box slipped in the grip (SPEC §2.2)        -> R_col,  terminated, event "collision"
+    box slipped in the grip (design §2.2)        -> R_col,  terminated, event "collision"
     otherwise  am (D(t-1) - D(t))
 end_to_end, Eq. 6 in the order written (s_c: both fingers touch the box):
     B_dis(t) <= d_th and s_c                   -> R_goal, terminated, event "goal"
@@ -64,18 +64,20 @@ end_to_end, Eq. 6 in the order written (s_c: both fingers touch the box):
 All tasks: after max_episode_steps steps, truncated with event "timeout". In transfer
 the fingers keep squeezing (set-point 0, grip force) for the whole episode.
 
-Knocks (SPEC §2.2, T_h <= T_th): in reach the box moved more than 5 mm or turned more
+Knocks (design §2.2, T_h <= T_th): in reach the box moved more than 5 mm or turned more
 than 0.1 rad from its start pose. In transfer the box is already held, so a knock is
 the box slipping by as much relative to the grasp point since the grasp. In
 end_to_end the box moving or turning that far while not held by both fingers, from
 its start pose or from where it was last held (so a box carried and released at a
 new place is not a knock until something moves it again).
 
-Configurations (SPEC §7) live in `snnrl.configs`: TRAIN_CONFIGS, EVAL_CONFIGS and
-the per-trial `jitter`. Without options, `reset` samples a configuration with the
-env's generator. Chained evaluation: after a reach success, `env.world.grasp()`, then
-`transfer_env.reset(options={"world": env.world, "goal": goal})` continues in the
-same world (ValueError unless both fingers hold the box).
+The task registry (end of this file): each task is declared once (snnrl.registry.Task):
+its environment, training placements, evaluation environments, trials, update cadence,
+table, figures and random stream; `make_env` and everything else read the declarations.
+Placements (design §7) are made by snnrl.placements. Without options, `reset` samples a
+placement with the env's generator. Chained evaluation: after a reach success,
+`env.world.grasp()`, then `transfer_env.reset(options={"world": env.world, "goal": goal})`
+continues in the same world (ValueError unless both fingers hold the box).
 """
 
 import math
@@ -83,21 +85,22 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
-from snnrl.configs import TASKS, check_task
+from snnrl import placements
+from snnrl.registry import TASKS, Figure, Task, register, task_of, trained_tasks  # noqa: F401 (TASKS: read here)
 from snnrl.env import GantryEnv, angle, check_point, dist, pos_x, pos_y, sign, vel
-from snnrl.settings import at_least, check_fields, positive, positive_int, real
+from snnrl.validate import at_least, check_fields, positive, positive_int, real
 from snnrl.world import OPENING_MAX, World, moved_beyond
 
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Reward constants and episode-ending thresholds, all in one place (SPEC §4).
+    """Reward constants and episode-ending thresholds, all in one place (design §4).
 
-    The paper names these constants but gives no values: the defaults are SPEC §4's
-    and SPEC §2's. Where the rewards depart from the paper's listings: the corridor
-    bonus R_goal / 2 is paid as potential-based shaping (gamma, SPEC §2.4), passing the
-    box's far edge is a collision (far_edge, SPEC §2.4), "c = 0" is a band
-    (collinear_band, SPEC §2.5), and a drop is contact lost for drop_steps (SPEC §2.3).
+    The paper names these constants but gives no values: the defaults are design §4's
+    and design §2's. Where the rewards depart from the paper's listings: the corridor
+    bonus R_goal / 2 is paid as potential-based shaping (gamma, design §2.4), passing the
+    box's far edge is a collision (far_edge, design §2.4), "c = 0" is a band
+    (collinear_band, design §2.5), and a drop is contact lost for drop_steps (design §2.3).
     """
 
     R_goal: float = 30.0
@@ -113,17 +116,17 @@ class RewardConfig:
     d_th: float = 0.01
     """distance threshold of the goal and of the reach corridor, m"""
     gamma: float = 0.99
-    """discount of the potential-based corridor shaping gamma Phi(s') - Phi(s) (SPEC §2.4)"""
+    """discount of the potential-based corridor shaping gamma Phi(s') - Phi(s) (design §2.4)"""
     knock_shift: float = 0.005
-    """box displacement that counts as a knock, m (SPEC §2.2)"""
+    """box displacement that counts as a knock, m (design §2.2)"""
     knock_turn: float = 0.1
-    """box rotation that counts as a knock, rad (SPEC §2.2)"""
+    """box rotation that counts as a knock, rad (design §2.2)"""
     collinear_band: float = 0.005
-    """"c = 0": box centre at most this far from the fingertip line, m (SPEC §2.5)"""
+    """"c = 0": box centre at most this far from the fingertip line, m (design §2.5)"""
     far_edge: float = 0.025
-    """reach: the grasp point this far below the box centre ends the episode, m (SPEC §2.4)"""
+    """reach: the grasp point this far below the box centre ends the episode, m (design §2.4)"""
     drop_steps: int = 2
-    """transfer: consecutive control steps without both contacts that make a drop (SPEC §2.3)"""
+    """transfer: consecutive control steps without both contacts that make a drop (design §2.3)"""
 
     def __post_init__(self):
         check_fields(self, {
@@ -136,7 +139,6 @@ class RewardConfig:
         })
 
 
-MAX_EPISODE_STEPS = {"reach": 200, "transfer": 200, "end_to_end": 400}
 REACH_ONLY = ("am_x", "am_y", "gamma", "far_edge")   # RewardConfig fields only reach reads
 # Reach observes the box's absolute position (Eq. 3, obs 7, 8) at a fifth of the range of
 # the relative terms, an observation scaling (Eq. 3's state is unchanged): trained on two
@@ -146,23 +148,24 @@ REACH_BOX_GAIN = 0.2
 
 
 class ReachEnv(GantryEnv):
-    """Reach the grasp pose over the box (paper §3.1, Eq. 3, Algorithm 1, SPEC §2.4)."""
+    """Reach the grasp pose over the box (paper §3.1, Eq. 3, Algorithm 1, design §2.4)."""
 
     task, obs_dim, act_dim = "reach", 9, 2
     obs_names = ("D_x", "Dir_x", "D_y", "Dir_y", "c", "u_x", "u_y", "b_x", "b_y")   # Eq. 3
-    max_episode_steps_default = MAX_EPISODE_STEPS["reach"]
+    max_episode_steps_default = 200
+    extra_settings = {"reach_box_gain": REACH_BOX_GAIN}
 
     def _setup(self, options):
         self._open_world(options)     # the goal is not reach's: where a chained run carries the box
         self._box_start = self.world.box_pose
 
     def _measure(self):
-        """(D_x, D_y, in the corridor, the corridor potential Phi) (SPEC §2.4)."""
+        """(D_x, D_y, in the corridor, the corridor potential Phi) (design §2.4)."""
         w, r = self.world, self.rewards
         (gx, gy), (bx, by, _) = w.grasp_xy, w.box_pose
         dx, dy = abs(bx - gx), abs(by - gy)
-        corridor = dx <= r.d_th                                # SPEC §2.4: the box fits between the fingers
-        phi = 0.5 * r.R_goal if corridor and gy > by else 0.0  # SPEC §2.4: potential, corridor above the box
+        corridor = dx <= r.d_th                                # design §2.4: the box fits between the fingers
+        phi = 0.5 * r.R_goal if corridor and gy > by else 0.0  # design §2.4: potential, corridor above the box
         return dx, dy, corridor, phi
 
     def _reward(self, before, after):
@@ -172,11 +175,11 @@ class ReachEnv(GantryEnv):
         if corridor and self.collinear:               # Algorithm 1: D_x <= d_th and c = 0
             return r.R_goal, True, "goal"
         if moved_beyond(self._box_start, w.box_pose, r.knock_shift, r.knock_turn):
-            return r.R_col, True, "collision"                 # Algorithm 1: T_h <= T_th (SPEC §2.2)
+            return r.R_col, True, "collision"                 # Algorithm 1: T_h <= T_th (design §2.2)
         if w.grasp_xy[1] < w.box_pose[1] - r.far_edge:
-            return r.R_col, True, "collision"                 # SPEC §2.4: past the box's far edge
+            return r.R_col, True, "collision"                 # design §2.4: past the box's far edge
         shaping = r.am_x * (dx0 - dx1) + r.am_y * (dy0 - dy1)  # Algorithm 1, else branch
-        potential = r.gamma * phi1 - phi0                     # SPEC §2.4: gamma Phi(s') - Phi(s)
+        potential = r.gamma * phi1 - phi0                     # design §2.4: gamma Phi(s') - Phi(s)
         return shaping + potential, False, None
 
     def _observe(self):
@@ -193,11 +196,12 @@ class ReachEnv(GantryEnv):
 
 
 class TransferEnv(GantryEnv):
-    """Carry the grasped box to the goal (paper §3.2, Eq. 4, Algorithm 2, SPEC §2.3)."""
+    """Carry the grasped box to the goal (paper §3.2, Eq. 4, Algorithm 2, design §2.3)."""
 
     task, obs_dim, act_dim = "transfer", 6, 2
     obs_names = ("D", "Dir", "u_x", "u_y", "b_x", "b_y")                           # Eq. 4
-    max_episode_steps_default = MAX_EPISODE_STEPS["transfer"]
+    max_episode_steps_default = 200
+    ignored_rewards = REACH_ONLY
     option_keys = ("box", "goal", "world")
     option_hint = " (transfer starts at the collinear pose over the box: no 'start')"
 
@@ -214,7 +218,7 @@ class TransferEnv(GantryEnv):
         else:
             config = self._config(options)
             self.goal = config["goal"]
-            # the collinear pose over the box, then the scripted grasp (paper §3.2, SPEC §4)
+            # the collinear pose over the box, then the scripted grasp (paper §3.2, design §4)
             box = config["box"]
             self.world = World(box[:2], box, opening=OPENING_MAX)
             if self.world.overlaps_box():
@@ -238,7 +242,7 @@ class TransferEnv(GantryEnv):
         r = self.rewards
         if d1 <= r.d_th:                                       # Algorithm 2: D(t) <= d_th
             return r.R_goal, True, "goal"
-        if self.world.lost_grip_steps >= r.drop_steps:         # Algorithm 2: s_c, SPEC §2.3
+        if self.world.lost_grip_steps >= r.drop_steps:         # Algorithm 2: s_c, design §2.3
             return r.R_col, True, "drop"
         if moved_beyond(self._grip_ref, self._in_grip(), r.knock_shift, r.knock_turn):
             return r.R_col, True, "collision"                  # Algorithm 2: T_h <= T_th (slip)
@@ -257,7 +261,8 @@ class EndToEndEnv(GantryEnv):
 
     task, obs_dim, act_dim = "end_to_end", 7, 3
     obs_names = ("R_dis", "R_dir", "B_dis", "B_dir", "p_x", "p_y", "u")             # Eq. 5
-    max_episode_steps_default = MAX_EPISODE_STEPS["end_to_end"]
+    max_episode_steps_default = 400
+    ignored_rewards = REACH_ONLY
 
     def _setup(self, options):
         self._open_world(options)
@@ -296,28 +301,33 @@ class EndToEndEnv(GantryEnv):
 
 
 def env_settings(task):
-    """What shapes an env of task besides the code: the reward constants it reads (those of
-    REACH_ONLY for reach alone), time limit and (reach) the box gain. Training checkpoints
-    record it, so one made under others is not resumed, and a change to a reach constant
-    leaves the other tasks' checkpoints."""
-    check_task(task)
-    rewards = asdict(RewardConfig())
-    if task != "reach":
-        for name in REACH_ONLY:
-            del rewards[name]
-    settings = {"rewards": rewards, "max_episode_steps": MAX_EPISODE_STEPS[task]}
-    if task == "reach":
-        settings["reach_box_gain"] = REACH_BOX_GAIN
-    return settings
+    """What shapes an env of task besides the code: the reward constants it reads, its time
+    limit and its extra settings (reach: the box gain). Training checkpoints record it, so
+    one made under others is not resumed, and a change to a reach constant leaves the other
+    tasks' checkpoints."""
+    env = _env_class(task)
+    rewards = {k: v for k, v in asdict(RewardConfig()).items() if k not in env.ignored_rewards}
+    return {"rewards": rewards, "max_episode_steps": env.max_episode_steps_default, **env.extra_settings}
 
 
-ENVS = {"reach": ReachEnv, "transfer": TransferEnv, "end_to_end": EndToEndEnv}
+def _env_class(task):
+    declared = task_of(task)
+    if not declared.trained:
+        raise ValueError(f"task {task!r} is an evaluation of {', '.join(declared.chain)}, not an "
+                         f"environment; environments: {', '.join(trained_tasks())}")
+    return declared.env
+
+
+def sample_placement(task, rng, **fixed):
+    """A random placement of task over the workspace (placements.sample); keys in fixed
+    ("start", "box", "goal") are kept."""
+    return placements.sample(rng, task_of(task).has_start, **fixed)
 
 
 def make_env(task, seed=None, **config):
-    """The environment for task ("reach", "transfer", "end_to_end"). config may set any
+    """The environment for task (e.g. "reach", "transfer", "end_to_end"). config may set any
     RewardConfig field (e.g. R_goal=50) and max_episode_steps."""
-    check_task(task)
+    env = _env_class(task)
     reward_keys = {f.name for f in fields(RewardConfig)}
     unknown = set(config) - reward_keys - {"max_episode_steps"}
     if unknown:
@@ -327,4 +337,59 @@ def make_env(task, seed=None, **config):
     if steps is not None and (not isinstance(steps, int) or steps < 1):
         raise ValueError(f"max_episode_steps must be a positive int, got {steps!r}")
     rewards = replace(RewardConfig(), **{k: v for k, v in config.items() if k in reward_keys})
-    return ENVS[task](rewards, seed=seed, max_episode_steps=steps)
+    return env(rewards, seed=seed, max_episode_steps=steps)
+
+
+# ---- the tasks of the paper (and the chained evaluation beyond it) ------------------------
+
+REACH_TRAIN = (
+    # Two starts at opposite table edges, boxes A and B in the lower half (design §7); the
+    # paper does not place the boxes. Both approaches are steep: a training does not learn
+    # the low approach reliably from a shallower box B (docs/tuning.md#training-box-b). The
+    # goal is where the chained evaluation carries the box.
+    {"start": (-0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
+    {"start": (0.40, 0.65), "box": (-0.15, 0.25, 0.0), "goal": (0.25, 0.45)},
+)
+REACH = register(Task(
+    "reach", ReachEnv, stream=0, train=REACH_TRAIN, low_starts=placements.low_starts(REACH_TRAIN),
+    trials=50, generalise=True, plain=True, caption="Table 1, box reach (50 trials × 10 environments)",
+    paper={"hybrid": {"success": (0.974, 0.040), "time": (1.710, 0.380)},
+           "ddpg": {"success": (0.582, 0.039), "time": (0.650, 0.020)}},
+    figures=(Figure("elliptical", "fig3_elliptical.png", "Fig. 3: the elliptical (x-first) approach, "
+                    "hybrid DDPG", "hybrid"),
+             Figure("success_bars", "fig5_reach_success.png", "Fig. 5: box reach, success per environment"),
+             Figure("time_bars", "fig6_reach_time.png", "Fig. 6: box reach, execution time per environment"),
+             Figure("heatmaps", "fig7_reach_heatmaps.png", "Fig. 7: box reach, hybrid DDPG, visited "
+                    "positions", "hybrid", {"desired": "reach"})),
+    views=True, gym_id="snnrl/Reach-v0", training_cost=2.0))
+TRANSFER = register(Task(
+    "transfer", TransferEnv, stream=1, trials=17, generalise=True, plain=True,
+    train=(  # four box / goal pairs, crossing the table
+        {"box": (-0.30, 0.15, 0.0), "goal": (0.25, 0.50)},
+        {"box": (0.30, 0.15, 0.0), "goal": (-0.25, 0.50)},
+        {"box": (-0.25, 0.50, 0.0), "goal": (0.30, 0.20)},
+        {"box": (0.25, 0.50, 0.0), "goal": (-0.30, 0.20)},
+    ), caption="Table 2, box transfer (17 trials × 10 environments)",
+    paper={"hybrid": {"success": (0.780, 0.039), "time": (1.140, 0.630)},
+           "ddpg": {"success": (0.480, 0.270), "time": (1.170, 0.830)}},
+    figures=(Figure("success_bars", "fig8_transfer_success.png", "Fig. 8: box transfer, success per environment"),
+             Figure("time_bars", "fig9_transfer_time.png", "Fig. 9: box transfer, execution time per environment"),
+             Figure("heatmaps", "fig10_transfer_heatmaps.png", "Fig. 10: box transfer, hybrid DDPG, visited "
+                    "positions", "hybrid", {"desired": "transfer"})),
+    views=True, gym_id="snnrl/Transfer-v0", training_cost=1.0))
+END_TO_END = register(Task(
+    "end_to_end", EndToEndEnv, stream=2, trials=50,
+    # its failing episodes run to the time limit (docs/tuning.md#updates-per-step)
+    update_every=16,
+    train=(
+        {"start": (-0.40, 0.65), "box": (-0.15, 0.20, 0.0), "goal": (0.25, 0.45)},
+        {"start": (0.40, 0.65), "box": (0.15, 0.20, 0.0), "goal": (-0.25, 0.45)},
+        {"start": (-0.40, 0.65), "box": (0.20, 0.35, 0.0), "goal": (-0.20, 0.10)},
+        {"start": (0.40, 0.65), "box": (-0.20, 0.35, 0.0), "goal": (0.20, 0.10)},
+    ), caption="End-to-end (§5.3; the paper reports that it fails, Fig. 11)",
+    figures=(Figure("end_to_end", "fig11_end_to_end.png", "Fig. 11: end-to-end learning, hybrid DDPG",
+                    "hybrid"),),
+    gym_id="snnrl/EndToEnd-v0", training_cost=3.0))
+CHAINED = register(Task(
+    "chained", chain=("reach", "transfer"), stream=3, trials=50, evaluation=REACH.evaluation,
+    caption="Chained reach → scripted grasp → transfer (beyond the paper)", views=True))

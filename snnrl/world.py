@@ -1,7 +1,7 @@
 """The gantry world: a 2-DoF prismatic gantry with a two-finger gripper and a box,
-simulated with pymunk in the plane of the table top (SPEC §3).
+simulated with pymunk in the plane of the table top (design §3).
 
-Seen from above (SPEC §2.1): the table is the simulation plane, gravity is off, the
+Seen from above (design §2.1): the table is the simulation plane, gravity is off, the
 fingers point towards -y and close along x, and advancing in -y onto the box plays
 the part of coming down onto it. Units are SI (m, kg, s, N).
 
@@ -34,7 +34,7 @@ Bodies and constraints (one builder function each, below):
 
 Sensing is polled once per control step after the last substep (no Python callbacks
 during the step): per finger, contact with the box (bool) and the contact normal
-force (N). Knock (SPEC §2.2) and drop (SPEC §2.3) detection are built on it:
+force (N). Knock (design §2.2) and drop (design §2.3) detection are built on it:
 `moved_beyond` and `World.lost_grip_steps`. `World.grasp` is the scripted grasp of
 paper §3.2. snnrl.scene draws a World with matplotlib.
 
@@ -46,7 +46,7 @@ import math
 
 import pymunk
 
-# ---- time (SPEC §3) ---------------------------------------------------------------
+# ---- time (design §3) ---------------------------------------------------------------
 DT = 1.0 / 240.0                 # physics step, s
 SUBSTEPS = 12                    # physics steps per control step
 CONTROL_DT = DT * SUBSTEPS       # control period, 0.05 s (20 Hz)
@@ -71,7 +71,7 @@ FINGER_WIDTH = 0.008             # m, finger thickness along x
 PAD_BELOW = 0.020                # m, finger length below the fingertip point
 FINGER_ABOVE = 0.065             # m, finger length above the fingertip point (to the palm);
                                  # the palm meets the box only 40 mm past its centre, so the
-                                 # far-edge rule of SPEC §2.4 (25 mm) acts first
+                                 # far-edge rule of design §2.4 (25 mm) acts first
 PALM_HEIGHT = 0.012              # m
 LEVER_HALF = 0.06                # m, half-length of the mirror lever
 LEVER_Y = 0.035                  # m, lever pivot above the grasp point
@@ -100,13 +100,13 @@ def clip(v, lo, hi):
 
 def collinearity(left, right, box):
     """Eq. 2: c = 1/2 |det[[l_x - b_x, b_x - r_x], [l_y - b_y, b_y - r_y]]|, with r the
-    right fingertip (SPEC §2.6: the paper's text names the left finger twice)."""
+    right fingertip (design §2.6: the paper's text names the left finger twice)."""
     (lx, ly), (rx, ry), (bx, by) = left, right, box[:2]
     return 0.5 * abs((lx - bx) * (by - ry) - (bx - rx) * (ly - by))
 
 
 def moved_beyond(ref, pose, max_shift, max_turn):
-    """Knock test (SPEC §2.2): True when pose (x, y, angle) is more than max_shift m or
+    """Knock test (design §2.2): True when pose (x, y, angle) is more than max_shift m or
     max_turn rad away from ref."""
     dx, dy = pose[0] - ref[0], pose[1] - ref[1]
     return dx * dx + dy * dy > max_shift * max_shift or abs(pose[2] - ref[2]) > max_turn
@@ -116,7 +116,7 @@ def moved_beyond(ref, pose, max_shift, max_turn):
 
 def _space():
     space = pymunk.Space()
-    space.gravity = (0.0, 0.0)            # top-down: the table carries the box (SPEC §2.1)
+    space.gravity = (0.0, 0.0)            # top-down: the table carries the box (design §2.1)
     space.iterations = ITERATIONS
     space.collision_slop = COLLISION_SLOP
     return space
@@ -221,7 +221,7 @@ def _rim(space):
 
 class World:
     """One gantry scene. Build a new World for every episode (pymunk's copy() is not
-    bit-exact, SPEC §3).
+    bit-exact, design §3).
 
     start: (x, y) of the grasp point (= the joint positions); box: (x, y, yaw);
     opening: initial half-opening of the fingers, m.

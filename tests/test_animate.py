@@ -1,5 +1,6 @@
-"""Tests of the episode views: the recorder (snnrl/episode.py), the spike figure
-(snnrl/raster.py), the GIFs, write_views and the command line (snnrl/animate.py).
+"""Tests of the episode views: the recorder (snnrl/results/episode.py), the spike figure
+(snnrl/results/raster.py), the GIFs (snnrl/results/animation.py), a run's views
+(snnrl/run/outputs.py) and the command line (snnrl/animate.py).
 Tiny actors with random weights, or a scripted controller that succeeds: seconds each."""
 
 import math
@@ -9,15 +10,17 @@ import pytest
 from matplotlib.colors import to_rgb
 from PIL import Image
 
-from snnrl import animate
+from snnrl import animate as cli
 from snnrl.autograd import Tensor
+from snnrl.results import animation as animate
+from snnrl.run import outputs
 from snnrl.env import DIST_FULL, DIST_KNEE
-from snnrl.episode import raster, record_episode
+from snnrl.results.episode import raster, record_episode
 from snnrl.experiments import Protocol, make_actor, snapshot
 from snnrl.files import write_atomic
 from snnrl.lif import SpikingActor
-from snnrl.raster import spike_figure
-from snnrl.records import save_training
+from snnrl.results.raster import fig_spikes, spike_figure
+from snnrl.run.formats import save_training
 from snnrl.scene import BOX_COLOUR
 from snnrl.tasks import make_env
 
@@ -83,7 +86,7 @@ class Scripted:
 
 def test_a_record_holds_every_control_step():
     actor = Counting(tiny_actor("reach"))
-    r = record_episode("reach", actor, REACH, max_episode_steps=STEPS)
+    r = record_episode("reach", actor, REACH, max_episode_steps=STEPS, agent="hybrid")
     n = len(r["frames"])
     assert 1 <= n <= STEPS and len(r["spikes"]) == len(r["phases"]) == n == len(r["path"]) - 1
     assert r["actions"].shape == (n, 2) and set(r["phases"]) == {"reach"} and r["agent"] == "hybrid"
@@ -95,7 +98,8 @@ def test_a_record_holds_every_control_step():
 def test_a_deep_actor_records_no_spikes():
     env = make_env("transfer")
     mlp = make_actor("ddpg", env.obs_dim, env.act_dim, Protocol(actor_hidden=(8,)), np.random.default_rng(0))
-    r = record_episode("transfer", mlp, {"box": (0.0, 0.3, 0.0), "goal": (0.2, 0.5)}, max_episode_steps=5)
+    r = record_episode("transfer", mlp, {"box": (0.0, 0.3, 0.0), "goal": (0.2, 0.5)}, max_episode_steps=5,
+                       agent="ddpg")
     assert r["agent"] == "ddpg" and r["spikes"] == [None] * len(r["frames"]) and r["goal"] == (0.2, 0.5)
 
 
@@ -129,7 +133,7 @@ def test_the_raster_shows_every_spike_the_actor_fired(tmp_path):
     assert sum(actor.counts) > 0
     steps = len(record["frames"])
     assert [im.shape for im in images] == [(n, 4 * steps) for n in (18, 12, 10, 6)]
-    path = animate.fig_spikes(record, tmp_path / "fig_spikes.png")
+    path = fig_spikes(record, tmp_path / "fig_spikes.png")
     assert Image.open(path).size[0] > 800
 
 
@@ -197,7 +201,7 @@ def test_a_deep_actors_gif_shows_its_actions(tmp_path):
 # ---- write_views and the command line ------------------------------------------------------------
 
 def checkpoint(path, task, agent, seed=0):
-    """A training checkpoint of a tiny random actor (records.save_training's format)."""
+    """A training checkpoint of a tiny random actor (snnrl.run.formats.save_training's format)."""
     protocol = Protocol(actor_hidden=(8, 8))
     env = make_env(task)
     actor = make_actor(agent, env.obs_dim, env.act_dim, protocol, np.random.default_rng(seed))
@@ -210,21 +214,22 @@ def checkpoint(path, task, agent, seed=0):
 def test_write_views_makes_the_spike_figure_and_three_gifs(tmp_path):
     reach = checkpoint(tmp_path / "reach-hybrid-seed0.npz", "reach", "hybrid")
     transfer = checkpoint(tmp_path / "transfer-hybrid-seed0.npz", "transfer", "hybrid")
-    files = animate.write_views(tmp_path, reach, transfer, "hybrid", every=50)
+    files = outputs.write_views(tmp_path, {"reach": reach, "transfer": transfer}, "hybrid", every=50)
     assert [p.rsplit("/", 1)[1] for p in files] == ["fig_spikes.png", "episode_reach_hybrid.gif",
                                                    "episode_transfer_hybrid.gif", "episode_chained_hybrid.gif"]
     with pytest.raises(ValueError, match="transfer checkpoint of hybrid; reach of hybrid"):
-        animate.write_views(tmp_path, transfer, None, "hybrid")
+        outputs.write_views(tmp_path, {"reach": transfer}, "hybrid")
     with pytest.raises(ValueError, match="of ddpg is needed"):
-        animate.write_views(tmp_path, reach, None, "ddpg")
+        outputs.write_views(tmp_path, {"reach": reach}, "ddpg")
 
 
 def test_write_views_shows_the_evaluations_first_trial():
-    from snnrl.configs import EVAL_CONFIGS, jitter
+    from snnrl.placements import jitter
+    from snnrl.tasks import TASKS
     options = animate.view_options("reach")
     rng = np.random.default_rng([0, 0])   # evaluate("reach", seed=0)'s generator
-    assert options == jitter(EVAL_CONFIGS["reach"][0], rng)
-    chained = jitter(EVAL_CONFIGS["reach"][0], np.random.default_rng([0, 3]))   # evaluate_chained(seed=0)'s
+    assert options == jitter(TASKS["reach"].evaluation[0], rng)
+    chained = jitter(TASKS["reach"].evaluation[0], np.random.default_rng([0, 3]))   # evaluate_chained(seed=0)'s
     assert animate.view_options("chained") == chained != options
 
 
@@ -235,18 +240,18 @@ def test_frame_step_keeps_gifs_short():
 
 def run_cli(capsys, *argv):
     with pytest.raises(SystemExit) as exit_:
-        animate.main([str(a) for a in argv])
+        cli.main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return exit_.value.code, out, err
 
 
 def test_the_command_line_animates_a_checkpoint(tmp_path, capsys):
     reach = checkpoint(tmp_path / "r.npz", "reach", "hybrid")
-    animate.main([str(reach), "--box", "-0.1", "0.25", "--start", "0.2", "0.5", "--every", "40",
+    cli.main([str(reach), "--box", "-0.1", "0.25", "--start", "0.2", "0.5", "--every", "40",
                   "--out", str(tmp_path / "e.gif")])
     assert "hybrid reach" in capsys.readouterr().out and (tmp_path / "e.gif").exists()
     transfer = checkpoint(tmp_path / "t.npz", "transfer", "hybrid")
-    animate.main([str(reach), "--task", "chained", "--transfer", str(transfer), "--box", "-0.1", "0.25",
+    cli.main([str(reach), "--task", "chained", "--transfer", str(transfer), "--box", "-0.1", "0.25",
                   "--goal", "0.1", "0.5", "--out", str(tmp_path / "s.png")])
     assert (tmp_path / "s.png").exists()
 
@@ -260,7 +265,7 @@ def test_the_command_line_animates_a_checkpoint(tmp_path, capsys):
     ("damaged", ["DAMAGED"], "truncated or damaged"),
     ("chained alone", ["R", "--task", "chained"], "needs --transfer"),
     ("box of one number", ["R", "--box", "0.1"], "--box takes X Y or X Y YAW"),
-    ("a deep actor's spikes", ["D", "--out", "x.png"], "needs a spiking (hybrid) actor"),
+    ("a deep actor's spikes", ["D", "--out", "x.png"], "needs a spiking actor"),
     ("unknown output", ["R", "--out", "x.mp4"], "must end in .gif or .png"),
 ])
 def test_the_command_line_says_what_is_wrong_in_one_line(tmp_path, capsys, problem, args, message):

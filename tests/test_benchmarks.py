@@ -86,16 +86,16 @@ def test_ab_and_peer_run():
 
 def test_the_seed_study_scores_a_run_as_its_own_metrics(tmp_path):
     """benchmarks/seeds.py on a run's evaluation records gives what metrics.json holds for
-    the same seeds (snnrl.metrics: the same scores and the same interval generators)."""
-    from snnrl.experiments import PLAIN_VARIANTS
-    from snnrl.jobs import job_path
-    from snnrl.metrics import comparison_metrics, task_metrics
-    from snnrl.records import save_records
+    the same seeds (snnrl.results.metrics: the same scores and the same interval generators)."""
+    from snnrl.experiments import plain_variants
+    from snnrl.run.jobs import job_path
+    from snnrl.results.metrics import comparison_metrics, task_metrics
+    from snnrl.run.formats import save_records
     draw = np.random.default_rng(5)
     runs = {}
     (tmp_path / "evals").mkdir()
     for key, labels in (("reach", {"hybrid": "hybrid", "ddpg": "ddpg"}),
-                        ("reach_plain", {a: label for label, a in PLAIN_VARIANTS.items()})):
+                        ("reach_plain", {a: label for label, a in plain_variants().items()})):
         for agent, label in labels.items():
             for seed in range(4):
                 records = [[{"success": bool(s), "event": "goal" if s else "timeout",

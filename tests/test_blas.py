@@ -5,8 +5,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from snnrl import blas, experiments as E
-from snnrl.records import digest
+from snnrl import experiments as E
+from snnrl import blas
+from snnrl.run.formats import digest
 
 
 def test_the_pool_can_be_read_and_set_at_run_time():

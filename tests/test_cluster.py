@@ -1,4 +1,4 @@
-"""reproduce.py's jobs on a Dask cluster (snnrl.cluster, SPEC §14), on loopback only:
+"""reproduce.py's jobs on a Dask cluster (snnrl.run.cluster, design §14), on loopback only:
 the same metrics and files as a local run, a worker killed mid-training survived, clear
 failures. Needs the extra `cluster`; .ci/run installs it and sets SNNRL_REQUIRE_DASK=1,
 which turns a missing dask into a failure instead of a skip."""

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from snnrl.energy import deep_energy, energy_table, spiking_energy
+from snnrl.results.energy import deep_energy, energy_table, spiking_energy
 from snnrl.lif import SpikingActor
 
 

@@ -1,12 +1,12 @@
-"""The training protocol's choice of checkpoint (experiments.train, SPEC §6): the best
-check on the training environments, ties broken on the low starts (configs.LOW_STARTS)."""
+"""The training protocol's choice of checkpoint (experiments.train, design §6): the best
+check on the training environments, ties broken on the low starts (the task's low_starts)."""
 
 from dataclasses import replace
 
 from snnrl import experiments as E
-from snnrl import jobs
-from snnrl.configs import LOW_STARTS
-from snnrl.records import digest
+from snnrl.run import jobs
+from snnrl.tasks import TASKS
+from snnrl.run.formats import digest
 
 
 def tiny_protocol():
@@ -21,7 +21,7 @@ def test_ties_among_the_best_checks_go_to_the_better_low_start_check(monkeypatch
     weights = []
 
     def scripted(task, learner, configs, trials, rng):
-        if configs is LOW_STARTS[task]:
+        if configs is TASKS[task].low_starts:
             weights.append(E.snapshot(learner.actor))
             return next(low)
         return next(training)
@@ -38,7 +38,7 @@ def test_ties_among_the_best_checks_go_to_the_better_low_start_check(monkeypatch
 
 def test_the_low_start_checks_leave_the_training_as_it_was(monkeypatch):
     with_low = E.train("reach", "ddpg", 1, tiny_protocol())
-    monkeypatch.setitem(LOW_STARTS, "reach", [])
+    monkeypatch.setitem(TASKS, "reach", replace(TASKS["reach"], low_starts=()))
     without = E.train("reach", "ddpg", 1, tiny_protocol())
     assert with_low["updates"] == without["updates"] > 0
     assert with_low["curve"] == without["curve"] and with_low["checks"] == without["checks"]

@@ -1,4 +1,4 @@
-"""Fault injection on reproduce.py (snnrl.files, snnrl.jobs, snnrl.executors): a damaged
+"""Fault injection on reproduce.py (snnrl.files, snnrl.run.jobs, snnrl.run.executors): a damaged
 file costs only itself, a killed or interrupted run leaves no process behind and
 resumes to the same numbers, two runs never share an output folder, and a failed
 write leaves the previous file whole."""
@@ -120,6 +120,39 @@ def test_a_damaged_file_is_kept_aside_and_only_its_job_is_redone(clean_run, tmp_
     redone = json.loads((tmp_path / "metrics.json").read_text())["redone"]
     assert [r["path"] for r in redone] == [str(target)]
     assert aside.name in (tmp_path / "REPORT.md").read_text()
+
+
+def test_a_full_runs_checkpoint_survives_a_quick_run_into_the_same_folder(clean_run, tmp_path):
+    """Nothing finished is written over: a checkpoint made under the full run's settings is
+    kept aside byte for byte by a --quick run into its folder, which trains its own."""
+    from snnrl.experiments import Protocol
+    from snnrl.run.formats import read_training, save_training
+    out, metrics = clean_run
+    copy_run(out, tmp_path)
+    target = tmp_path / "checkpoints" / "reach-hybrid-seed0.npz"
+    header, best, final = read_training(target)
+    save_training(target, {**header["meta"], "best_actor": best, "final_actor": final}, Protocol())
+    full = target.read_bytes()                                 # a checkpoint of the default protocol
+    done = reproduce(*REACH, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-3000:]
+    aside = target.with_name(target.name + ".other-settings")
+    assert aside.read_bytes() == full and target.read_bytes() != full
+    assert f"kept as {aside.name}, doing the job again" in done.stdout
+    assert metrics_of(tmp_path) == {**metrics, "redone": metrics_of(tmp_path)["redone"]}
+    [redone] = json.loads((tmp_path / "metrics.json").read_text())["redone"]
+    assert redone["path"] == str(target) and "made under other settings" in redone["reason"]
+    assert aside.name in (tmp_path / "REPORT.md").read_text()
+    retrained = target.read_bytes()
+    done = reproduce(*REACH, "--out", str(tmp_path), "--retrain")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert aside.read_bytes() == full                          # --retrain keeps earlier files too
+    assert target.with_name(target.name + ".before-retrain").read_bytes() == retrained
+
+
+def test_quick_runs_write_to_a_folder_of_their_own():
+    from snnrl.run.plan import Options
+    assert str(Options(quick=True).folder) == "results/quick" and str(Options().folder) == "results"
+    assert str(Options(quick=True, out="elsewhere").folder) == "elsewhere"
 
 
 # ---- killed and interrupted runs -------------------------------------------------------

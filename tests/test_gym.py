@@ -23,7 +23,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 from gymnasium.utils.passive_env_checker import env_render_passive_checker  # noqa: E402
 
 import snnrl.gym  # noqa: E402
-from snnrl.tasks import MAX_EPISODE_STEPS, make_env  # noqa: E402
+from snnrl.tasks import TASKS, make_env  # noqa: E402
 
 IDS = {"snnrl/Reach-v0": "reach", "snnrl/Transfer-v0": "transfer",
        "snnrl/EndToEnd-v0": "end_to_end"}
@@ -47,7 +47,7 @@ def test_check_env_passes_without_warnings(env_id):
 def test_spaces_and_registered_time_limit(env_id, task):
     env = gymnasium.make(env_id)
     inner = make_env(task)
-    assert env.spec.max_episode_steps == MAX_EPISODE_STEPS[task]
+    assert env.spec.max_episode_steps == TASKS[task].max_episode_steps
     for space, ref in ((env.observation_space, inner.observation_space),
                        (env.action_space, inner.action_space)):
         assert isinstance(space, gymnasium.spaces.Box)
@@ -115,7 +115,7 @@ def test_registered_limit_is_gymnasiums_alone():
     env = gymnasium.make("snnrl/Reach-v0", max_episode_steps=250)
     assert env.unwrapped.env.max_episode_steps > 250
     direct = snnrl.gym.ReachEnv()                      # built directly: the task's own limit
-    assert direct.env.max_episode_steps == MAX_EPISODE_STEPS["reach"]
+    assert direct.env.max_episode_steps == TASKS["reach"].max_episode_steps
     direct.reset(seed=0, options={"start": (0.0, 0.6), "box": (0.2, 0.2, 0.0)})
     truncated = [direct.step(np.zeros(2, np.float32))[3] for _ in range(200)]
     assert truncated == [False] * 199 + [True]

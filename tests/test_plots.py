@@ -4,7 +4,7 @@ synthetic records, including degenerate ones; the heat map counts what it is giv
 import numpy as np
 import pytest
 
-from snnrl import plots
+from snnrl.results import figures as plots
 from snnrl.experiments import summarise
 
 CONFIGS = [{"start": (-0.3 + 0.2 * k, 0.6), "box": (0.1 * k - 0.1, 0.2, 0.1 * k), "goal": (0.2, 0.4)}

@@ -90,7 +90,7 @@ def test_training_settings_ignore_what_does_not_shape_the_training():
 
     from snnrl.ddpg import DDPGConfig
     from snnrl.experiments import Protocol
-    from snnrl.records import training_settings
+    from snnrl.run.formats import training_settings
     base = Protocol()
     other_eval = replace(base, eval_trials={"reach": 3, "transfer": 3, "end_to_end": 3},
                          update_every={"reach": 1, "transfer": 1, "end_to_end": 32})
@@ -117,9 +117,11 @@ def test_ablations_change_only_what_they_name():
 
 def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_resumed(tmp_path, monkeypatch):
     from snnrl import tasks
-    from snnrl.configs import LOW_STARTS, TRAIN_CONFIGS
+    from dataclasses import replace
+
+    from snnrl.tasks import TASKS
     from snnrl.experiments import Protocol
-    from snnrl.records import load_training, save_training
+    from snnrl.run.formats import load_training, save_training
     state = {"w": np.zeros(2, np.float32)}
     paths = {}
     for task in ("reach", "transfer"):
@@ -127,7 +129,7 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
         paths[task] = tmp_path / f"{task}-hybrid-seed0.npz"
         save_training(paths[task], result, Protocol())
         assert load_training(paths[task], Protocol())["best_actor"]["w"].shape == (2,)
-    monkeypatch.setattr(tasks, "REACH_BOX_GAIN", 1.0)   # e.g. a checkpoint from before the gain
+    monkeypatch.setattr(tasks.ReachEnv, "extra_settings", {"reach_box_gain": 1.0})   # e.g. from before the gain
     with pytest.raises(ValueError, match="trained with other settings"):
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer does not observe the gain
@@ -143,14 +145,14 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
         with pytest.raises(ValueError, match="trained with other settings"):
             load_training(paths[task], Protocol())
     monkeypatch.undo()
-    moved = [dict(c) for c in TRAIN_CONFIGS["reach"]]
+    moved = [dict(c) for c in TASKS["reach"].train]
     moved[1]["box"] = (-0.22, 0.34, 0.0)                # e.g. trained on another box B
-    monkeypatch.setitem(TRAIN_CONFIGS, "reach", moved)
+    monkeypatch.setitem(TASKS, "reach", replace(TASKS["reach"], train=tuple(moved)))
     with pytest.raises(ValueError, match="trained with other settings"):
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())        # transfer's configurations are its own
     monkeypatch.undo()
-    monkeypatch.setitem(LOW_STARTS, "reach", LOW_STARTS["reach"][:3])   # other tie-break starts
+    monkeypatch.setitem(TASKS, "reach", replace(TASKS["reach"], low_starts=TASKS["reach"].low_starts[:3]))
     with pytest.raises(ValueError, match="trained with other settings"):
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())
@@ -158,7 +160,7 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
 
 
 def test_progress_lines_are_written_whole(monkeypatch):
-    from snnrl.jobs import progress_printer
+    from snnrl.run.log import progress_printer
     writes = []
 
     class Stdout:
@@ -182,6 +184,9 @@ def test_progress_lines_are_written_whole(monkeypatch):
     (["--jobs", "two"], "positive integer"),
     (["--only", "reach,grasp"], "unknown task(s) grasp"),
     (["--fast"], "unrecognized arguments: --fast"),
+    (["--agents", "spiking"], "unknown agent(s) spiking"),
+    (["--quick", "--update-readme"], "--update-readme writes README.md's Results from a full default run"),
+    (["--quick", "--out", "/proc/snnrl-results"], "cannot write to the output folder /proc/snnrl-results"),
 ])
 def test_bad_flags_exit_with_status_2(flags, message):
     done = reproduce(*flags)
@@ -189,9 +194,8 @@ def test_bad_flags_exit_with_status_2(flags, message):
     assert message in done.stderr
 
 
-def test_the_readme_results_section_is_written_only_when_its_tables_change(tmp_path, monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT))
-    import reproduce as R
+def test_the_readme_results_section_is_written_only_when_its_tables_change(tmp_path):
+    from snnrl.run import outputs as R
     readme = tmp_path / "README.md"
     readme.write_text(f"# title\n{R.README_START}\nold tables\n{R.README_END}\nrest\n")
     assert R.update_readme(readme, "new tables") == "updated"

@@ -1,12 +1,12 @@
-"""The intervals and the comparison (snnrl.stats, SPEC §13) on cases whose answer is known,
-and the generalisation set (configs.GENERALISATION_CONFIGS)."""
+"""The intervals and the comparison (snnrl.results.stats, design §13) on cases whose answer is known,
+and the generalisation set (the tasks' generalisation placements)."""
 
 import numpy as np
 import pytest
 
-from snnrl import stats
-from snnrl.configs import (EVAL_CONFIGS, GENERALISATION_CONFIGS, GENERALISATION_SIZE, TRAIN_CONFIGS,
-                           is_low_start)
+from snnrl.results import stats
+from snnrl.placements import GENERALISATION_SIZE, is_low_start
+from snnrl.tasks import TASKS
 
 
 def rng():
@@ -92,7 +92,7 @@ def records(success_by_seed_env):
 
 
 def test_a_run_of_three_seeds_carries_intervals_around_its_entries_and_a_verdict():
-    from snnrl.metrics import comparison_metrics, task_metrics
+    from snnrl.results.metrics import comparison_metrics, task_metrics
     draw = np.random.default_rng(4)
     runs = {("reach", "hybrid"): draw.random((3, 10)) < 0.9, ("reach", "ddpg"): draw.random((3, 10)) < 0.3}
     runs = {k: [{"records": seed, "extra": {}} for seed in records(v)] for k, v in runs.items()}
@@ -117,19 +117,19 @@ def test_scores_are_success_over_trials_per_seed_and_environment():
 
 def test_the_generalisation_set_is_its_own_and_stays_put():
     for task in ("reach", "transfer"):
-        configs = GENERALISATION_CONFIGS[task]
+        configs = TASKS[task].generalisation
         assert len(configs) == GENERALISATION_SIZE == 100
-        assert not [c for c in configs if c in EVAL_CONFIGS[task] or c in TRAIN_CONFIGS[task]]
+        assert not [c for c in configs if c in TASKS[task].evaluation or c in TASKS[task].train]
         assert len({str(c) for c in configs}) == len(configs)
     # pinned: a release that changes the set changes this test
-    assert GENERALISATION_CONFIGS["reach"][0] == {"start": (0.347, 0.667), "box": (-0.233, 0.507, 0.0),
+    assert TASKS["reach"].generalisation[0] == {"start": (0.347, 0.667), "box": (-0.233, 0.507, 0.0),
                                                    "goal": (0.011, 0.066)}
-    assert GENERALISATION_CONFIGS["transfer"][0] == {"box": (-0.089, 0.507, 0.0), "goal": (-0.235, 0.125)}
-    assert sum(map(is_low_start, GENERALISATION_CONFIGS["reach"])) == 22
+    assert TASKS["transfer"].generalisation[0] == {"box": (-0.089, 0.507, 0.0), "goal": (-0.235, 0.125)}
+    assert sum(map(is_low_start, TASKS["reach"].generalisation)) == 22
 
 
 def test_the_report_says_what_the_comparison_supports_and_that_one_seed_cannot():
-    from snnrl import report
+    from snnrl.results import report
     three = {"difference": 0.449, "difference_ci": [0.30, 0.61], "p_improvement": 0.8,
              "p_improvement_ci": [0.7, 0.89], "verdict": "hybrid ahead"}
     spans = {**three, "difference": -0.01, "difference_ci": [-0.06, 0.04], "verdict": "cannot tell"}

@@ -1,12 +1,14 @@
-"""Tests of the reach / transfer / end_to_end environments (SPEC §4, §2, §7)."""
+"""Tests of the reach / transfer / end_to_end environments (design §4, §2, §7)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from snnrl.configs import EVAL_CONFIGS, TASKS, TRAIN_CONFIGS, jitter, sample_config
-from snnrl.tasks import RewardConfig, make_env
+from snnrl.placements import jitter
+from snnrl.tasks import TASKS, RewardConfig, make_env, sample_placement
+
+PAPER_TASKS = ("reach", "transfer", "end_to_end")   # the paper's three environments
 
 INFO_KEYS = {"gripper_xy", "box_xy", "box_angle", "goal_xy", "opening", "contact",
              "collinear", "success", "event", "time"}
@@ -56,7 +58,7 @@ def run_episode(env, policy, info):
             return info
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("task", PAPER_TASKS)
 def test_scripted_controller_solves_random_configurations(task):
     env = make_env(task)
     successes = 0
@@ -67,11 +69,11 @@ def test_scripted_controller_solves_random_configurations(task):
     assert successes >= 9
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("task", PAPER_TASKS)
 def test_scripted_controller_solves_the_training_and_evaluation_configurations(task):
     env = make_env(task, seed=0)
     rng = np.random.default_rng(1)
-    configs = TRAIN_CONFIGS[task] + EVAL_CONFIGS[task]
+    configs = TASKS[task].train + TASKS[task].evaluation
     wins = sum(run_episode(env, Scripted(task), env.reset(options=jitter(c, rng))[1])["success"]
                for c in configs)
     assert wins >= len(configs) - 1
@@ -79,7 +81,7 @@ def test_scripted_controller_solves_the_training_and_evaluation_configurations(t
 
 def test_chained_reach_grasp_transfer_in_one_world():
     reach, transfer = make_env("reach"), make_env("transfer")
-    config = EVAL_CONFIGS["reach"][0]
+    config = TASKS["reach"].evaluation[0]
     _, info = reach.reset(options=config)
     assert run_episode(reach, Scripted("reach"), info)["success"]
     assert reach.world.grasp()
@@ -133,7 +135,7 @@ def test_spaces_and_return_types(task, obs_dim, act_dim, limit):
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("task", PAPER_TASKS)
 def test_bad_actions(task):
     env = make_env(task, seed=0)
     env.reset(seed=0)
@@ -175,7 +177,7 @@ def test_step_needs_reset_and_time_limit_truncates():
         env.step([0.0, 0.0])
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("task", PAPER_TASKS)
 def test_same_seed_and_actions_are_bit_identical(task):
     def run():
         env = make_env(task)
@@ -192,7 +194,7 @@ def test_same_seed_and_actions_are_bit_identical(task):
     assert run() == run()
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("task", PAPER_TASKS)
 def test_random_actions_keep_observations_in_range(task):
     env = make_env(task, seed=4)
     env.reset()
@@ -255,7 +257,7 @@ def test_opening_the_fingers_during_transfer_is_a_drop():
 def reach_terms(info, r=R):
     (gx, gy), (bx, by) = info["gripper_xy"], info["box_xy"]
     dx, dy = abs(bx - gx), abs(by - gy)
-    phi = r.R_goal / 2 if dx <= r.d_th and gy > by else 0.0   # SPEC §2.4: the corridor above the box
+    phi = r.R_goal / 2 if dx <= r.d_th and gy > by else 0.0   # design §2.4: the corridor above the box
     return dx, dy, phi
 
 
@@ -366,36 +368,36 @@ def test_end_to_end_gripper_command_sets_the_opening():
     assert info["opening"] == pytest.approx(0.02125, abs=5e-4)
 
 
-# ---- configurations (SPEC §7, §2.9) -------------------------------------------------------
+# ---- configurations (design §7, §2.9) -------------------------------------------------------
 
 def test_configurations():
-    assert len(TRAIN_CONFIGS["reach"]) == 2
-    assert [c["start"] for c in TRAIN_CONFIGS["reach"]] == [(-0.40, 0.65), (0.40, 0.65)]
-    assert all(c["box"][1] < 0.35 for c in TRAIN_CONFIGS["reach"])      # lower half
-    assert len(TRAIN_CONFIGS["transfer"]) == 4 and len(TRAIN_CONFIGS["end_to_end"]) == 4
-    for task in TASKS:
-        assert len(EVAL_CONFIGS[task]) == 10
-        train_boxes = [c["box"][:2] for c in TRAIN_CONFIGS[task]]
-        for config in EVAL_CONFIGS[task]:
+    assert len(TASKS["reach"].train) == 2
+    assert [c["start"] for c in TASKS["reach"].train] == [(-0.40, 0.65), (0.40, 0.65)]
+    assert all(c["box"][1] < 0.35 for c in TASKS["reach"].train)      # lower half
+    assert len(TASKS["transfer"].train) == 4 and len(TASKS["end_to_end"].train) == 4
+    for task in PAPER_TASKS:
+        assert len(TASKS[task].evaluation) == 10
+        train_boxes = [c["box"][:2] for c in TASKS[task].train]
+        for config in TASKS[task].evaluation:
             assert "goal" in config
             assert min(math.dist(config["box"][:2], b) for b in train_boxes) >= 0.05
             if "start" in config:                               # above the box, room for fingers
                 assert config["start"][1] >= config["box"][1] + 0.1 - 1e-12
         env = make_env(task)
-        for config in TRAIN_CONFIGS[task] + EVAL_CONFIGS[task]:
+        for config in TASKS[task].train + TASKS[task].evaluation:
             _, info = env.reset(options=config)
             assert info["goal_xy"] == config["goal"]
 
 
 def test_jitter_is_the_spec_variation_and_reproducible():
-    config = TRAIN_CONFIGS["reach"][0]
+    config = TASKS["reach"].train[0]
     a = jitter(config, np.random.default_rng(3))
     assert a == jitter(config, np.random.default_rng(3)) and a != config
     assert np.all(np.abs(np.subtract(a["start"], config["start"])) <= 0.01)
     assert np.all(np.abs(np.subtract(a["box"][:2], config["box"][:2])) <= 0.005)
     assert abs(a["box"][2] - config["box"][2]) <= 0.05 and a["goal"] == config["goal"]
-    assert "start" not in jitter(TRAIN_CONFIGS["transfer"][0], np.random.default_rng(0))
-    assert sample_config("reach", np.random.default_rng(0)) == sample_config("reach", np.random.default_rng(0))
+    assert "start" not in jitter(TASKS["transfer"].train[0], np.random.default_rng(0))
+    assert sample_placement("reach", np.random.default_rng(0)) == sample_placement("reach", np.random.default_rng(0))
 
 
 def test_the_normalisation_is_the_documented_one():

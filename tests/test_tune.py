@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from snnrl.configs import EVAL_CONFIGS, TRAIN_CONFIGS
+from snnrl.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "benchmarks" / "tune.py"
@@ -37,7 +37,7 @@ def tune():
 
 
 def known_boxes():
-    return [c["box"][:2] for c in TRAIN_CONFIGS["reach"] + EVAL_CONFIGS["reach"]]
+    return [c["box"][:2] for c in TASKS["reach"].train + TASKS["reach"].evaluation]
 
 
 def test_the_sets_follow_the_recipe(tune):

@@ -1,4 +1,4 @@
-"""Tests of the pymunk gantry world (SPEC §3)."""
+"""Tests of the pymunk gantry world (design §3)."""
 
 import math
 from pathlib import Path

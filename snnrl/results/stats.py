@@ -1,5 +1,5 @@
-"""How sure the tables are (SPEC §13): 95% confidence intervals by stratified bootstrap,
-and the comparison of the hybrid agent with classical DDPG.
+"""How sure the tables are (design §13): 95% confidence intervals by stratified bootstrap,
+and the comparison of two agents (the hybrid agent against classical DDPG).
 
 Three seeds are few, and trainings diverge in float rounding between CPUs and BLAS
 kernels, so every table entry carries an interval (Agarwal et al., NeurIPS 2021, "Deep
@@ -9,9 +9,10 @@ replacement (the stratified bootstrap) and takes the table's aggregate; 10,000
 replicates, percentile interval, from a generator of the run's own. All replicates are
 drawn at once as index arrays: no Python loop over them.
 
-Hybrid against DDPG: the difference of the aggregates, and the probability of
-improvement P(hybrid > DDPG): per environment, the share of (hybrid seed, DDPG seed)
-pairs in which the hybrid scores higher, ties counted half, averaged over environments.
+A treatment against a baseline (hybrid against DDPG): the difference of the aggregates,
+and the probability of improvement P(hybrid > DDPG): per environment, the share of
+(hybrid seed, DDPG seed) pairs in which the hybrid scores higher, ties counted half,
+averaged over environments.
 
 One seed has no spread to resample: its bootstrap would give a zero-width interval that
 says nothing, so a one-seed run (e.g. --quick) gets no intervals and no verdict.
@@ -84,18 +85,19 @@ def improvement_probability(a, b):
     return wins.mean(axis=(-3, -2)).mean(axis=-1)
 
 
-def compare(hybrid, ddpg, rng):
-    """Hybrid against DDPG from their (seeds, envs) scores: the difference of success with
-    its interval, the probability of improvement with its interval, and a verdict."""
-    out = {"difference": float(hybrid.mean() - ddpg.mean()), "difference_ci": None,
-           "p_improvement": float(improvement_probability(hybrid, ddpg)), "p_improvement_ci": None,
+def compare(treatment, baseline, rng, names=("hybrid", "DDPG")):
+    """A treatment against a baseline from their (seeds, envs) scores: the difference of
+    success with its interval, the probability of improvement with its interval, and a
+    verdict ("<name> ahead" or "cannot tell"; `names` are the two agents' short names)."""
+    out = {"difference": float(treatment.mean() - baseline.mean()), "difference_ci": None,
+           "p_improvement": float(improvement_probability(treatment, baseline)), "p_improvement_ci": None,
            "verdict": "cannot tell"}
-    if min(len(hybrid), len(ddpg)) < MIN_SEEDS:
+    if min(len(treatment), len(baseline)) < MIN_SEEDS:
         return out
-    h, d = pick(hybrid, resample(*hybrid.shape, rng)), pick(ddpg, resample(*ddpg.shape, rng))
-    lo, hi = out["difference_ci"] = interval(h.mean(axis=(1, 2)) - d.mean(axis=(1, 2)))
-    out["p_improvement_ci"] = interval(improvement_probability(h, d))
-    out["verdict"] = "hybrid ahead" if lo > 0 else "DDPG ahead" if hi < 0 else "cannot tell"
+    t, b = pick(treatment, resample(*treatment.shape, rng)), pick(baseline, resample(*baseline.shape, rng))
+    lo, hi = out["difference_ci"] = interval(t.mean(axis=(1, 2)) - b.mean(axis=(1, 2)))
+    out["p_improvement_ci"] = interval(improvement_probability(t, b))
+    out["verdict"] = f"{names[0]} ahead" if lo > 0 else f"{names[1]} ahead" if hi < 0 else "cannot tell"
     return out
 
 

@@ -1,23 +1,29 @@
-"""metrics.json from a run's evaluation records (SPEC §8, §9, §13): the table entries with
+"""metrics.json from a run's evaluation records (design §8, §9, §13): the table entries with
 their confidence intervals, the hybrid-against-DDPG comparisons, the generalisation
 table, energy per action and the run's wall time against its budget. Numbers only;
-snnrl.report writes them out as text.
+snnrl.results.report writes them out as text.
 """
 
 import json
 
 import numpy as np
 
-from snnrl import stats
-from snnrl.configs import GENERALISATION_CONFIGS, is_low_start
-from snnrl.energy import deep_energy, energy_table, spiking_energy
-from snnrl.experiments import AGENTS, summarise
+from snnrl.experiments import AGENTS, COMPARISONS, summarise
+from snnrl.placements import is_low_start
+from snnrl.results import stats
+from snnrl.results.energy import deep_energy, spiking_energy
 from snnrl.files import write_atomic
-from snnrl.tasks import make_env
+from snnrl.tasks import TASKS, make_env
 
-TABLE_KEYS = ("reach", "reach_plain", "transfer", "transfer_plain", "end_to_end", "chained")
+
+def table_keys():
+    """The rows of the tables, in declaration order: every task, and "<task>_plain" (the
+    paper's algorithm) after each task declared `plain`."""
+    return [key for name, task in TASKS.items() for key in (name, f"{name}_plain")[:1 + task.plain]]
+
+
 REFERENCE_SPEED = 12_000        # reach control steps/s on one core that the budget is stated at
-BUDGET_MINUTES = 30             # SPEC §8: 30 min x 12,000 / S on 2 cores
+BUDGET_MINUTES = 30             # design §8: 30 min x 12,000 / S on 2 cores
 
 
 def merge_seeds(seed_results):
@@ -26,8 +32,8 @@ def merge_seeds(seed_results):
 
 
 def task_metrics(runs, key=()):
-    """runs: list over seeds of {"records", "extra", "train"} -> the SPEC §8 entry, with
-    95% intervals of its success and time (SPEC §13; `key` seeds their generator)."""
+    """runs: list over seeds of {"records", "extra", "train"} -> the design §8 entry, with
+    95% intervals of its success and time (design §13; `key` seeds their generator)."""
     records = [r["records"] for r in runs]
     metrics = summarise(merge_seeds(records))
     metrics["seed_success"] = [summarise(r)["success_mean"] for r in records]
@@ -45,25 +51,36 @@ def task_metrics(runs, key=()):
     return metrics
 
 
-def comparison_metrics(runs, key):
-    """Hybrid against DDPG on one table (SPEC §13), or None without both agents."""
-    if not (runs.get((key, "hybrid")) and runs.get((key, "ddpg"))):
+def comparison_key(key, comparison):
+    """Where a comparison's entry goes in metrics["comparison"]: the table key for the first
+    declared comparison (hybrid against DDPG), "<key>:<treatment>:<baseline>" for others."""
+    first = comparison is COMPARISONS[0]
+    return key if first else f"{key}:{comparison.treatment}:{comparison.baseline}"
+
+
+def comparison_metrics(runs, key, comparison=None):
+    """A comparison on one table (design §13), or None without both of its agents."""
+    c = comparison or COMPARISONS[0]
+    if not (runs.get((key, c.treatment)) and runs.get((key, c.baseline))):
         return None
-    hybrid, ddpg = (stats.scores([r["records"] for r in runs[(key, a)]]) for a in AGENTS)
-    return stats.compare(hybrid, ddpg, stats.generator(key, "comparison"))
+    treatment, baseline = (stats.scores([r["records"] for r in runs[(key, a)]]) for a in (c.treatment, c.baseline))
+    seeds = stats.generator(*(() if c is COMPARISONS[0] else (c.treatment, c.baseline)), key, "comparison")
+    return stats.compare(treatment, baseline, seeds, (AGENTS[c.treatment].short, AGENTS[c.baseline].short))
 
 
 def generalisation_metrics(runs):
     """{(task, agent): [per-seed runs]} of the generalisation evaluations -> {task: {agent:
-    entry}}: success over GENERALISATION_CONFIGS with its interval, and on the low starts."""
+    entry}}: success over the task's generalisation placements with its interval, and on the
+    low starts (a task whose gripper starts away from the box)."""
     out = {}
-    for (task, agent), seed_runs in sorted(runs.items(), key=lambda item: (item[0][0], AGENTS.index(item[0][1]))):
+    order = list(AGENTS)
+    for (task, agent), seed_runs in sorted(runs.items(), key=lambda item: (item[0][0], order.index(item[0][1]))):
         cells = stats.scores([r["records"] for r in seed_runs])      # (seeds, configurations)
         entry = {"success_mean": float(cells.mean()), "seed_success": cells.mean(axis=1).tolist(),
                  "success_ci": stats.success_interval(cells, stats.generator("generalisation", task, agent)),
                  "configs": cells.shape[1], "trials": seed_runs[0]["extra"]["trials"]}
-        if task == "reach":
-            low = np.array([is_low_start(c) for c in GENERALISATION_CONFIGS[task][:cells.shape[1]]])
+        if TASKS[task].has_start:
+            low = np.array([is_low_start(c) for c in TASKS[task].generalisation[:cells.shape[1]]])
             entry["low_start"] = {
                 "success_mean": float(cells[:, low].mean()), "configs": int(low.sum()),
                 "success_ci": stats.success_interval(cells[:, low], stats.generator("low", task, agent))}
@@ -71,36 +88,52 @@ def generalisation_metrics(runs):
     return out
 
 
-def energy_metrics(runs, protocol):
-    """Energy per action on the reach evaluation (SPEC §9), both actors."""
-    env = make_env("reach")
-    hybrid_runs = [r for r in runs.get(("reach", "hybrid"), []) if r["extra"].get("spikes_per_action")]
-    if not hybrid_runs:
+def spiking_figures(seed_runs, protocol, env):
+    """Energy figures of a spiking actor from its evaluation's spike counts (None without)."""
+    seed_runs = [r for r in seed_runs if r["extra"].get("spikes_per_action")]
+    if not seed_runs:
         return None
-    per_layer = [np.mean([np.asarray(r["extra"]["spikes_per_action"][l]) for r in hybrid_runs], axis=0)
-                 for l in range(len(hybrid_runs[0]["extra"]["spikes_per_action"]))]
+    per_layer = [np.mean([np.asarray(r["extra"]["spikes_per_action"][l]) for r in seed_runs], axis=0)
+                 for l in range(len(seed_runs[0]["extra"]["spikes_per_action"]))]
     n_out = len(per_layer[-1])   # act_dim x the population per action (1 for rate decoding)
     sizes = (2 * env.obs_dim,) + tuple(protocol.actor_hidden) + (n_out,)
     readout = n_out if protocol.decoding == "population" else 0   # one MAC per output neuron
-    hybrid = spiking_energy(sizes, protocol.timesteps, [c[None, :] for c in per_layer], readout)
-    ddpg = deep_energy((env.obs_dim,) + tuple(protocol.actor_hidden) + (env.act_dim,))
-    return energy_table(hybrid, ddpg)
+    return spiking_energy(sizes, protocol.timesteps, [c[None, :] for c in per_layer], readout)
+
+
+def energy_metrics(runs, protocol, task="reach"):
+    """Energy per action on the reach evaluation (design §9): spiking actors by their synaptic
+    operations, MLP actors by their multiply-accumulates, and the ratio of the first
+    comparison's treatment to its baseline; None without both of its figures."""
+    env = make_env(task)
+    figures = {}
+    for name, agent in AGENTS.items():
+        if agent.kind == "spiking":
+            figures[name] = spiking_figures(runs.get((task, name), []), protocol, env)
+        elif agent.kind == "mlp":
+            figures[name] = deep_energy((env.obs_dim,) + tuple(protocol.actor_hidden) + (env.act_dim,))
+    c = COMPARISONS[0]
+    if not (figures.get(c.treatment) and figures.get(c.baseline)):
+        return None
+    ratio = figures[c.treatment]["energy_45nm_J"] / figures[c.baseline]["energy_45nm_J"]
+    return {**{name: f for name, f in figures.items() if f}, "ratio_45nm": ratio}
 
 
 def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None):
-    """runs: {(table key, agent): [per-seed run dicts]} -> the metrics.json dict (SPEC §8).
+    """runs: {(table key, agent): [per-seed run dicts]} -> the metrics.json dict (design §8).
     machine_speed: reach control steps/s on one core (reproduce.machine_speed)."""
     metrics = {"config": config, "wall_s": wall_s}
     if machine_speed:
         metrics["machine_speed"] = machine_speed
         metrics["normalised_minutes"] = wall_s / 60 * machine_speed / REFERENCE_SPEED
         metrics["budget_minutes"] = BUDGET_MINUTES * REFERENCE_SPEED / machine_speed
-    for key in TABLE_KEYS:
+    for key in table_keys():
         entries = {agent: task_metrics(runs[(key, agent)], (key, agent)) for agent in AGENTS
                    if runs.get((key, agent))}
         if entries:
             metrics[key] = entries
-    comparisons = {key: comparison_metrics(runs, key) for key in TABLE_KEYS}
+    comparisons = {comparison_key(key, c): comparison_metrics(runs, key, c) for key in table_keys()
+                   for c in COMPARISONS}
     if any(comparisons.values()):
         metrics["comparison"] = {k: v for k, v in comparisons.items() if v}
     if generalisation:

@@ -1,4 +1,4 @@
-"""The paper's figures from evaluation records (SPEC §8): Figs. 3, 5-11 and training curves.
+"""The paper's figures from evaluation records (design §8): Figs. 3, 5-11 and training curves.
 
 Inputs are what snnrl.experiments produces: a trial record is {"success", "event",
 "time", "path": (n, 2) grasp-point xy per control step}; `results` is a list over
@@ -22,11 +22,11 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 from matplotlib.ticker import AutoLocator
 
+from snnrl.experiments import AGENTS
 from snnrl.files import write_atomic
 from snnrl.scene import draw_world
 from snnrl.world import BOX_SIZE, X_RANGE, Y_RANGE, World
 
-AGENT_STYLE = {"hybrid": ("tab:blue", "Hybrid DDPG"), "ddpg": ("tab:orange", "DDPG")}
 WORKSPACE = (X_RANGE[0], X_RANGE[1], Y_RANGE[0], Y_RANGE[1])   # x0, x1, y0, y1, m
 BINS = (90, 70)                  # heat-map cells along x, y: 10 mm each
 DPI = 120
@@ -34,6 +34,12 @@ WINDOW = 20                      # episodes in the training curves' moving windo
 
 
 # ---- helpers ----------------------------------------------------------------------
+
+def style(agent):
+    """(colour, label) of an agent in figures, from its declaration."""
+    declared = AGENTS.get(agent)
+    return (declared.color, declared.label) if declared else ("tab:grey", str(agent))
+
 
 def new_figure(size):
     fig = Figure(figsize=size, dpi=DPI, layout="constrained")
@@ -138,11 +144,11 @@ def _bars(summaries, seed_summaries, key, path, title, ylabel, ylim=None):
     summaries, seed_summaries = summaries or {}, seed_summaries or {}
     fig = new_figure((8, 4))
     ax = fig.add_subplot()
-    agents = [a for a in AGENT_STYLE if a in summaries or a in seed_summaries]
+    agents = [a for a in AGENTS if a in summaries or a in seed_summaries]
     width = 0.8 / max(1, len(agents))
     n = 0
     for i, agent in enumerate(agents):
-        color, label = AGENT_STYLE[agent]
+        color, label = style(agent)
         mean, err = per_env(summaries[agent] if agent in summaries else seed_summaries[agent], key)
         if agent in seed_summaries:
             err = per_env(seed_summaries[agent], key)[1]
@@ -303,7 +309,7 @@ def fig_training_curves(curves, path, title, window=WINDOW):
     axes = [fig.add_subplot(1, len(tasks), i + 1) for i in range(len(tasks))]
     for (task, agent), runs in curves.items():
         ax = axes[tasks.index(task)]
-        color, label = AGENT_STYLE.get(agent, ("tab:grey", agent))
+        color, label = style(agent)
         rates = []
         for run in runs:
             curve = run.get("curve", run)

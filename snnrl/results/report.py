@@ -1,4 +1,4 @@
-"""REPORT.md and README's Results section from metrics.json (snnrl.metrics; SPEC §8, §13).
+"""REPORT.md and README's Results section from metrics.json (snnrl.results.metrics; design §8, §13).
 
 The numbers come only from the run's records; the paper's numbers stand beside them
 for comparison, and the generated sentences state what the intervals show, no more.
@@ -7,23 +7,16 @@ for comparison, and the generated sentences state what the intervals show, no mo
 import json
 import os
 
-from snnrl.experiments import AGENTS
+from snnrl.experiments import AGENTS, COMPARISONS
+from snnrl.results.metrics import BUDGET_MINUTES, REFERENCE_SPEED, comparison_key, table_keys
 from snnrl.files import write_atomic
-from snnrl.metrics import BUDGET_MINUTES, REFERENCE_SPEED
+from snnrl.tasks import TASKS
 
-PAPER = {  # Tables 1 and 2 of the paper: (mean, std)
-    "reach": {"hybrid": {"success": (0.974, 0.040), "time": (1.710, 0.380)},
-              "ddpg": {"success": (0.582, 0.039), "time": (0.650, 0.020)}},
-    "transfer": {"hybrid": {"success": (0.780, 0.039), "time": (1.140, 0.630)},
-                 "ddpg": {"success": (0.480, 0.270), "time": (1.170, 0.830)}},
-}
-CAPTIONS = {"reach": "Table 1, box reach (50 trials × 10 environments)",
-            "transfer": "Table 2, box transfer (17 trials × 10 environments)",
-            "end_to_end": "End-to-end (§5.3; the paper reports that it fails, Fig. 11)",
-            "chained": "Chained reach → scripted grasp → transfer (beyond the paper)"}
-ROWS = {"plain": "snnrl, the paper's algorithm (plain DDPG)", "default": "snnrl, default (TD3 stabilisers)"}
-HEADER = ["| | success, Hybrid DDPG | success, DDPG | time (s), Hybrid DDPG | time (s), DDPG |",
-          "|---|---|---|---|---|"]
+def header():
+    """The columns of a task table: success, then time, per declared agent."""
+    labels = [a.label for a in AGENTS.values()]
+    cells = [f"success, {label}" for label in labels] + [f"time (s), {label}" for label in labels]
+    return ["| | " + " | ".join(cells) + " |", "|---|" + "---|" * len(cells)]
 
 
 def pm(mean, std, digits=3):
@@ -52,31 +45,51 @@ def seeds_text(e):
     return ", ".join(f"{s:.2f}" for s in e["seed_success"]) if e else "n/a"
 
 
+PLAIN_ROW = ("snnrl, the paper's algorithm (plain DDPG)", "plain, ", "under the paper's algorithm (plain DDPG)")
+DEFAULT_ROW = ("snnrl, default (TD3 stabilisers)", "", "with the TD3 stabilisers")
+
+
+def table_rows(task):
+    """(table key, label, tag, phrase) of each row of task's table: the paper's algorithm,
+    the default, then the tasks declared as rows of this table."""
+    declared = TASKS[task]
+    rows = []
+    if declared.plain:
+        rows.append((f"{task}_plain", *PLAIN_ROW))
+        rows.append((task, *DEFAULT_ROW))
+    else:
+        rows.append((task, "snnrl, best check", "", DEFAULT_ROW[2]))
+    rows += [(t.name, f"snnrl, {t.row}", f"{t.row}, ", f"with {t.row}")
+             for t in TASKS.values() if t.table == task]
+    return rows
+
+
 def task_table(metrics, task):
     """One of the paper's tables: its numbers, then ours under the paper's algorithm and
-    under the default, with intervals and per-seed success."""
-    rows = {"plain": metrics.get(f"{task}_plain"), "default": metrics.get(task)}
-    lines = [f"**{CAPTIONS[task]}**", "", *HEADER]
-    if task in PAPER:
-        p = PAPER[task]
-        lines.append("| paper | " + " | ".join([pm(*p[a]["success"]) for a in AGENTS]
-                                               + [pm(*p[a]["time"]) for a in AGENTS]) + " |")
-    for name, m in rows.items():
+    under the default (and any other scheme declared a row of it), with intervals and
+    per-seed success."""
+    agents, declared = list(AGENTS), TASKS[task]
+    rows = [(key, label, tag, metrics.get(key)) for key, label, tag, _ in table_rows(task)]
+    lines = [f"**{declared.caption}**", "", *header()]
+    if declared.paper:
+        p = declared.paper
+        lines.append("| paper | " + " | ".join([pm(*p[a]["success"]) if a in p else "–" for a in agents]
+                                               + [pm(*p[a]["time"]) if a in p else "–" for a in agents]) + " |")
+    blank = " |" * len(agents)
+    for _, label, _, m in rows:
         if m:
-            label = ROWS[name] if rows["plain"] else "snnrl, best check"
             lines.append(f"| {label} | " + " | ".join(
-                [entry(m.get(a), "success") for a in AGENTS] + [entry(m.get(a), "time") for a in AGENTS]) + " |")
-    for name, m in rows.items():
-        if m and any(m.get(a, {}).get("final_checkpoint") for a in AGENTS):
+                [entry(m.get(a), "success") for a in agents] + [entry(m.get(a), "time") for a in agents]) + " |")
+    for _, _, tag, m in rows:
+        if m and any(m.get(a, {}).get("final_checkpoint") for a in agents):
             finals = [m[a]["final_checkpoint"]["success_mean"] if m.get(a, {}).get("final_checkpoint")
-                      else None for a in AGENTS]
-            what = "plain, final weights" if name == "plain" else "final weights"
-            lines.append(f"| snnrl, {what} | " + " | ".join(
-                "n/a" if f is None else f"{f:.3f}" for f in finals) + " | | |")
-    for name, m in rows.items():
+                      else None for a in agents]
+            lines.append(f"| snnrl, {tag}final weights | " + " | ".join(
+                "n/a" if f is None else f"{f:.3f}" for f in finals) + " |" + blank)
+    for _, _, tag, m in rows:
         if m:
-            what = "plain, per seed" if name == "plain" else "per seed"
-            lines.append(f"| snnrl, {what} | " + " | ".join(seeds_text(m.get(a)) for a in AGENTS) + " | | |")
+            lines.append(f"| snnrl, {tag}per seed | " + " | ".join(seeds_text(m.get(a)) for a in agents)
+                         + " |" + blank)
     sentence = comparison_sentence(metrics, task)
     return lines + ([""] + [sentence] if sentence else []) + [""]
 
@@ -86,20 +99,24 @@ def difference_text(c):
 
 
 def comparison_sentence(metrics, task):
-    """What the two rows of a table show together, from the comparisons' intervals."""
+    """What the rows of a table show together, from the comparisons' intervals."""
     comparison = metrics.get("comparison", {})
     parts, one_seed = [], False
-    for key, under in ((f"{task}_plain", "under the paper's algorithm (plain DDPG)"),
-                       (task, "with the TD3 stabilisers")):
-        c = comparison.get(key)
-        if c and c["difference_ci"] is None:
-            one_seed = True
-            parts.append(f"{under}, hybrid − DDPG is {difference_text(c)}")
-        elif c:
-            reading = {"hybrid ahead": "the hybrid agent is ahead by",
-                       "DDPG ahead": "classical DDPG is ahead: hybrid − DDPG is",
-                       "cannot tell": "the two cannot be told apart: hybrid − DDPG is"}[c["verdict"]]
-            parts.append(f"{under}, {reading} {difference_text(c)}")
+    for key, _, _, under in table_rows(task):
+        for declared in COMPARISONS:
+            c = comparison.get(comparison_key(key, declared))
+            if not c:
+                continue
+            t, b = AGENTS[declared.treatment], AGENTS[declared.baseline]
+            minus = f"{t.short} − {b.short} is {difference_text(c)}"
+            if c["difference_ci"] is None:
+                one_seed = True
+                parts.append(f"{under}, {minus}")
+                continue
+            reading = {f"{t.short} ahead": f"{t.noun} is ahead by {difference_text(c)}",
+                       f"{b.short} ahead": f"{b.noun} is ahead: {minus}",
+                       "cannot tell": f"the two cannot be told apart: {minus}"}[c["verdict"]]
+            parts.append(f"{under}, {reading}")
     if not parts:
         return ""
     text = "; ".join(parts)
@@ -107,42 +124,55 @@ def comparison_sentence(metrics, task):
                                           " (95% intervals, stratified bootstrap over seeds).")
 
 
-CLAIM = {"hybrid ahead": "supports the paper's claim that the hybrid agent beats classical DDPG",
-         "DDPG ahead": "does not support the paper's claim: classical DDPG does better",
-         "cannot tell": "cannot tell whether the hybrid agent beats classical DDPG (the interval "
-                        "of the difference includes 0)"}
 ONE_SEED = "one seed: no interval, so no telling a difference of agents from one of seeds"
 
 
+def claim_text(declared, verdict):
+    """What a verdict says of the comparison's claim."""
+    t, b = AGENTS[declared.treatment], AGENTS[declared.baseline]
+    return {f"{t.short} ahead": f"supports {declared.claim}",
+            f"{b.short} ahead": f"does not support {declared.claim}: {b.noun} does better",
+            "cannot tell": f"cannot tell whether {t.noun} beats {b.noun} (the interval of the difference "
+                           "includes 0)"}[verdict]
+
+
 def comparison_section(metrics):
-    """Hybrid against DDPG, per table: the difference and P(hybrid > DDPG) with intervals."""
+    """Each declared comparison, per table: the difference and P(treatment > baseline) with
+    intervals; then, on the paper's tables, what this run says of the claim."""
     comparison = metrics.get("comparison", {})
-    if not comparison:
-        return []
-    lines = ["**Hybrid against DDPG (SPEC §13)**", "",
-             "| table | hybrid − DDPG, success | P(hybrid > DDPG) | this run |", "|---|---|---|---|"]
-    for key, c in comparison.items():
-        p = f"{c['p_improvement']:.2f} {ci(c['p_improvement_ci'])}".strip()
-        lines.append(f"| {key.replace('_', ' ')} | {difference_text(c)} | {p} | {c['verdict']} |")
-    lines.append("")
-    for task in ("reach", "transfer"):
-        for key, what in ((f"{task}_plain", "the paper's algorithm"), (task, "the stabilised default")):
-            if key in comparison:
-                c = comparison[key]
-                claim = CLAIM[c["verdict"]] if c["difference_ci"] else \
-                    f"cannot tell whether the hybrid agent beats classical DDPG ({ONE_SEED})"
-                lines.append(f"- {task}, {what}: this run {claim}.")
-    return lines + [""]
+    lines = []
+    for declared in COMPARISONS:
+        t, b = AGENTS[declared.treatment], AGENTS[declared.baseline]
+        entries = [(key, comparison[comparison_key(key, declared)]) for key in table_keys()
+                   if comparison_key(key, declared) in comparison]
+        if not entries:
+            continue
+        lines += [f"**{t.short[0].upper() + t.short[1:]} against {b.short} (design §13)**", "",
+                  f"| table | {t.short} − {b.short}, success | P({t.short} > {b.short}) | this run |",
+                  "|---|---|---|---|"]
+        for key, c in entries:
+            p = f"{c['p_improvement']:.2f} {ci(c['p_improvement_ci'])}".strip()
+            lines.append(f"| {key.replace('_', ' ')} | {difference_text(c)} | {p} | {c['verdict']} |")
+        lines.append("")
+        for task in (name for name, task in TASKS.items() if task.paper):
+            for key, what in ((f"{task}_plain", "the paper's algorithm"), (task, "the stabilised default")):
+                c = comparison.get(comparison_key(key, declared))
+                if c:
+                    claim = claim_text(declared, c["verdict"]) if c["difference_ci"] else \
+                        f"cannot tell whether {t.noun} beats {b.noun} ({ONE_SEED})"
+                    lines.append(f"- {task}, {what}: this run {claim}.")
+        lines.append("")
+    return lines
 
 
 def generalisation_section(metrics):
-    """The best-check actors away from the 10 evaluation environments (SPEC §13)."""
+    """The best-check actors away from the 10 evaluation environments (design §13)."""
     g = metrics.get("generalisation")
     if not g:
         return []
     some = next(iter(next(iter(g.values())).values()))
     lines = [f"**Generalisation: {some['configs']} configurations over the whole workspace × "
-             f"{some['trials']} trial{'s' * (some['trials'] != 1)} (SPEC §13)**", "",
+             f"{some['trials']} trial{'s' * (some['trials'] != 1)} (design §13)**", "",
              "| task | agent | the 10 evaluation environments | whole workspace | low starts |",
              "|---|---|---|---|---|"]
     def success(e):
@@ -162,8 +192,8 @@ def generalisation_section(metrics):
 def results_tables(metrics):
     """The paper-format tables with intervals, the comparison and the generalisation, as Markdown."""
     lines = []
-    for task in CAPTIONS:
-        if task in metrics or f"{task}_plain" in metrics:
+    for task in (name for name, task in TASKS.items() if task.table is None):
+        if any(key in metrics for key, *_ in table_rows(task)):
             lines += task_table(metrics, task)
     return "\n".join(lines + comparison_section(metrics) + generalisation_section(metrics))
 
@@ -181,9 +211,10 @@ def ablations_section(metrics):
 
 
 def redone_section(redone):
-    """The jobs redone because their file could not be read (snnrl.jobs.reuse)."""
-    return ["## Files redone", "", "These files could not be read back; each was kept aside under the "
-            "name given and its job was done again:", "",
+    """The jobs redone because their file could not be reused (snnrl.run.jobs.reuse)."""
+    return ["## Files set aside", "", "These files could not be reused (damaged, or made under other "
+            "settings); none was written over: each was kept aside under the name given and its job "
+            "was done again:", "",
             "| job | file | what was wrong | kept as |", "|---|---|---|---|",
             *[f"| {r['job']} | `{r['path']}` | {r['reason']} | `{os.path.basename(r['kept_as'])}` |"
               for r in redone], ""]
@@ -193,10 +224,11 @@ def energy_section(metrics):
     e = metrics.get("energy")
     if not e:
         return "No hybrid reach evaluation in this run: no energy estimate.\n"
-    h, d = e["hybrid"], e["ddpg"]
+    t, b = (AGENTS[name] for name in (COMPARISONS[0].treatment, COMPARISONS[0].baseline))
+    h, d = e[t.name], e[b.name]
     rates = ", ".join(f"{r:.3f}" for r in h["firing_rate"])
     return "\n".join([
-        "| per action (reach evaluation) | Hybrid DDPG (spiking actor) | DDPG (deep actor) |",
+        f"| per action (reach evaluation) | {t.label} (spiking actor) | {b.label} (deep actor) |",
         "|---|---|---|",
         f"| synaptic ops (accumulates) | {h['sops']:.0f} | – |",
         f"| neuron updates | {h['neuron_updates']:.0f} | – |",
@@ -205,14 +237,14 @@ def energy_section(metrics):
         f"{d['energy_45nm_J'] * 1e9:.2f} nJ |",
         f"| energy, Loihi (23.6 pJ/SOP, 81 pJ/neuron update) | {h['energy_loihi_J'] * 1e9:.2f} nJ | – |",
         "",
-        f"Mean firing rate per layer, input first: {rates}. Ratio hybrid / DDPG on the 45 nm "
+        f"Mean firing rate per layer, input first: {rates}. Ratio {t.short} / {b.short} on the 45 nm "
         f"figures: {e['ratio_45nm']:.3f}.", ""])
 
 
 def training_section(metrics):
     lines = ["| table | agent | env steps | updates | wall (s) | episode of the best check | "
              "its low-start check |", "|---|---|---|---|---|---|---|"]
-    for key in ("reach", "reach_plain", "transfer", "transfer_plain", "end_to_end"):
+    for key in (k for k in table_keys() if TASKS[k.removesuffix("_plain")].trained):
         for agent in AGENTS:
             t = metrics.get(key, {}).get(agent, {}).get("training")
             if t:
@@ -247,7 +279,7 @@ def nir_section(nir):
         return []
     if "missing" in nir:
         return ["## Neuromorphic export", "", nir["missing"], ""]
-    return ["## Neuromorphic export (SPEC §12)", "",
+    return ["## Neuromorphic export (design §12)", "",
             "NIR graphs of the spiking actors (best check, PopSAN readout included): "
             + ", ".join(f"`{f}`" for f in nir["files"]) + ". Run one in snnTorch with "
             "`snntorch.import_nir.import_from_nir(nir.read(path))` or in Norse with "
@@ -256,7 +288,7 @@ def nir_section(nir):
 
 
 def views_section(figures):
-    """The spike raster shown, the episode animations linked (snnrl.animate)."""
+    """The spike raster shown, the episode animations linked (snnrl.results.animation)."""
     names = [os.path.basename(f) for f in figures]
     gifs = [n for n in names if n.endswith(".gif")]
     if not gifs and "fig_spikes.png" not in names:
@@ -269,7 +301,7 @@ def views_section(figures):
 
 
 def timing_text(metrics):
-    """Wall time, the machine's speed, the normalised minutes against the budget (SPEC §8)."""
+    """Wall time, the machine's speed, the normalised minutes against the budget (design §8)."""
     text = f"{metrics['wall_s'] / 60:.1f} min of wall time"
     if metrics.get("machine_speed"):
         text += (f" on a machine that steps reach at {metrics['machine_speed']:,.0f} control steps/s on "
@@ -288,19 +320,19 @@ def write_report(path, metrics, figures, command):
         "run's evaluation records (metrics.json); the paper's numbers are quoted beside them.", "",
         "Success: mean over trials and seeds per evaluation environment, then μ ± σ over the 10 "
         "environments (the paper's format) and, in brackets, its 95% confidence interval (stratified "
-        "bootstrap over seeds within environments, 10,000 replicates; SPEC §13; a run of one seed "
+        "bootstrap over seeds within environments, 10,000 replicates; design §13; a run of one seed "
         "has none). Time: simulated "
-        "seconds from the episode's start to success, μ ± σ over successful trials (SPEC §2.8). "
+        "seconds from the episode's start to success, μ ± σ over successful trials (design §2.8). "
         "Each row evaluates, per seed, the weights of the best noise-free check on the training "
         "environments during training (as Tang et al. did; in reach, ties go to the better check on "
-        "low starts over the training boxes, configs.LOW_STARTS); \"final weights\" the weights at the "
+        "low starts over the training boxes, the task's low_starts); \"final weights\" the weights at the "
         "end of training. \"The paper's algorithm\" is plain DDPG (Lillicrap et al.), as the paper "
-        "and Tang et al. train; the default adds TD3's stabilisers (SPEC §6).", "",
+        "and Tang et al. train; the default adds TD3's stabilisers (design §6).", "",
         results_tables(metrics),
         *(["## Ablations", "", "Variants trained with the same budget and seeds "
             "(`reproduce.py --ablations`).", "", ablations_section(metrics)] if metrics.get("ablations") else []),
         *(redone_section(metrics["redone"]) if metrics.get("redone") else []),
-        "## Energy per action (SPEC §9)", "", energy_section(metrics),
+        "## Energy per action (design §9)", "", energy_section(metrics),
         *nir_section(metrics.get("nir")),
         "## Training", "",
         f"Budget: {cfg['protocol']['episodes_per_env']} episodes per training environment "

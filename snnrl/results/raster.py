@@ -1,4 +1,4 @@
-"""The spiking actor's spikes over one recorded episode (snnrl.episode) as a figure,
+"""The spiking actor's spikes over one recorded episode (snnrl.results.episode) as a figure,
 `fig_spikes`: per layer (input, hidden, output) a raster of neurons against control
 step x timestep (T timesteps per control step), each neuron's firing rate over the
 episode beside it, and the actions decoded below. Drawn as plots.py draws the paper's
@@ -7,8 +7,8 @@ figures (Agg, constrained layout, written atomically).
 
 import numpy as np
 
-from snnrl.episode import acting_steps, configuration, group_edges, layer_names, neuron_order, outcome, raster
-from snnrl.plots import AGENT_STYLE, new_figure, save
+from snnrl.results.episode import acting_steps, configuration, group_edges, layer_names, neuron_order, outcome, raster
+from snnrl.results.figures import new_figure, save, style
 from snnrl.world import CONTROL_DT
 
 ACTION_NAMES = ("$a_1$ (x)", "$a_2$ (y)", "$a_g$ (fingers)")
@@ -94,7 +94,7 @@ def spike_figure(record, phase=None):
     fig.axes[-1].legend(*ax.get_legend_handles_labels(), loc="center", fontsize=8, frameon=False)
     episode = (f"the {phase} phase ({K} control steps) of a noise-free chained episode"
                if record["task"] == "chained" else f"one noise-free {phase} episode: {K} control steps")
-    fig.suptitle(f"{AGENT_STYLE[record['agent']][1]}'s spiking actor over {episode}, "
+    fig.suptitle(f"{style(record['agent'])[1]}'s spiking actor over {episode}, "
                  f"{outcome(record)}\n{configuration(record)}", fontsize=10)
     return fig
 

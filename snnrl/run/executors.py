@@ -1,7 +1,7 @@
-"""Where a run's jobs execute (SPEC §14): one interface, `submit(fn, args, label)` /
+"""Where a run's jobs execute (design §14): one interface, `submit(fn, args, label)` /
 `wait_first` / `cancel` / `close`, behind which stand this process (one job at a time),
-a pool of local worker processes, or a Dask cluster (snnrl.cluster). A job's function
-takes a keyword `log`, the way its progress lines reach the run's terminal.
+a pool of local worker processes, or a Dask cluster (snnrl.run.cluster). A job's function
+takes a keyword `log`, the way its progress lines reach the run's terminal (snnrl.run.log).
 
 Local workers live no longer than their run: each asks the kernel to kill it when its
 parent dies (Linux's PR_SET_PDEATHSIG), and, everywhere, a watchdog thread ends it once
@@ -19,14 +19,9 @@ import threading
 import time
 
 from snnrl import blas
+from snnrl.run.log import say
 
 PR_SET_PDEATHSIG = 1     # linux/prctl.h
-
-
-def say(line):
-    """The line and its newline in one write, flushed: lines of two workers never mix."""
-    sys.stdout.write(line + "\n")
-    sys.stdout.flush()
 
 
 def _die_with(parent):
@@ -103,12 +98,15 @@ class ClusterUnavailable(RuntimeError):
 
 
 def make_executor(jobs, dask=None):
-    """`--dask ADDRESS` (snnrl.cluster), else a local pool of `jobs`, else this process."""
+    """`--dask ADDRESS` (snnrl.run.cluster), else a local pool of `jobs`, else this process."""
     if dask:
         try:
-            from snnrl.cluster import DaskExecutor
+            from snnrl.run.cluster import DaskExecutor   # the optional extra, imported only here
         except ImportError:
             raise ClusterUnavailable('--dask needs the optional extra "cluster": '
                                      'pip install -e ".[cluster]"') from None
-        return DaskExecutor(dask, jobs)
+        try:
+            return DaskExecutor(dask, jobs)
+        except (OSError, TimeoutError) as err:
+            raise ClusterUnavailable(f"cannot reach the Dask scheduler at {dask}: {err}") from None
     return InlineExecutor() if jobs == 1 else LocalExecutor(jobs)

@@ -1,14 +1,14 @@
 """One noise-free episode of an actor, recorded control step by control step for the
-views of snnrl.animate: the scene, the action and, for a spiking actor, every layer's
+views of snnrl.results.animation: the scene, the action and, for a spiking actor, every layer's
 spikes of that step.
 
-The episodes the evaluations run (SPEC §7): a task's ("reach", "transfer",
-"end_to_end"), and "chained": reach, the scripted grasp of §3.2, then transfer in the
-same world to the reach configuration's goal, as `experiments.evaluate_chained` runs
-one trial. A record has the keys of an evaluation record (`experiments.rollout`:
+The episodes the evaluations run (design §7): a trained task's ("reach", "transfer",
+"end_to_end", ...), and a chained task's ("chained": reach, the scripted grasp of §3.2,
+then transfer in the same world to the reach configuration's goal, as
+`experiments.evaluate_chained` runs one trial). A record has the keys of an evaluation record (`experiments.rollout`:
 success, event, time, path) and:
 
-    task, agent     one of EPISODES; "hybrid" (a spiking actor) or "ddpg" (a deep one)
+    task, agent     a declared task (tasks.TASKS); the agent's name (None: not given)
     options, goal   the reset options; the goal drawn (None for reach: it has none)
     start           scene.world_frame before the first step
     frames          scene.world_frame after each control step (n of them)
@@ -16,7 +16,7 @@ success, event, time, path) and:
     spikes          per step, a tuple of bool [T, n_l] per layer (input first, as
                     SpikingActor.last_spikes with batch 1); None for a deep actor and
                     during the grasp
-    phases          per step, the task acting ("reach", "transfer", "end_to_end") or "grasp"
+    phases          per step, the task acting ("reach", "transfer", ...) or "grasp"
     obs_names       per phase that acts, the observation's names (the input neurons)
 """
 
@@ -24,10 +24,9 @@ import numpy as np
 
 from snnrl.autograd import no_grad
 from snnrl.scene import world_frame
-from snnrl.tasks import make_env
+from snnrl.tasks import make_env, task_of
 from snnrl.world import CONTROL_DT
 
-EPISODES = ("reach", "transfer", "end_to_end", "chained")
 OUTCOMES = {"goal": "success", "collision": "collision", "drop": "box dropped",
             "timeout": "time limit", "grasp failed": "grasp failed"}
 
@@ -37,29 +36,30 @@ def is_spiking(actor):
     return hasattr(actor, "last_spikes")
 
 
-def record_episode(task, actor, options, transfer_actor=None, seed=0, **config):
-    """Run and record one episode of `task` (EPISODES) from the reset `options`; what they
-    leave out is sampled from `seed`. "chained" needs `transfer_actor`; `config` goes to
-    make_env (e.g. max_episode_steps). Options that do not fit raise what reset raises."""
-    if task not in EPISODES:
-        raise ValueError(f"unknown episode {task!r}; valid: {', '.join(EPISODES)}")
-    if task == "chained" and transfer_actor is None:
-        raise ValueError("a chained episode needs a transfer actor")
-    env = make_env("reach" if task == "chained" else task, seed=seed, **config)
+def record_episode(task, actor, options, transfer_actor=None, seed=0, agent=None, **config):
+    """Run and record one episode of `task` (a declared task) from the reset `options`;
+    what they leave out is sampled from `seed`. A chained task needs `transfer_actor` (its
+    second part's); `agent` names the actor; `config` goes to make_env (e.g.
+    max_episode_steps). Options that do not fit raise what reset raises."""
+    chain = task_of(task).chain
+    if chain and transfer_actor is None:
+        raise ValueError(f"a {task} episode needs a {chain[1]} actor")
+    first = chain[0] if chain else task
+    env = make_env(first, seed=seed, **config)
     obs, _ = env.reset(options=options)
-    record = {"task": task, "agent": "hybrid" if is_spiking(actor) else "ddpg",
+    record = {"task": task, "agent": agent,
               "options": dict(options), "goal": None if task == "reach" else env.goal,
               "start": world_frame(env.world), "frames": [], "actions": [], "spikes": [],
               "phases": [], "obs_names": {}, "path": [env.world.grasp_xy]}
     goal = env.goal                   # chained: where transfer carries the box
-    info = act(env, actor, obs, record, "reach" if task == "chained" else task)
-    if task == "chained" and info["success"]:
+    info = act(env, actor, obs, record, first)
+    if chain and info["success"]:
         world = env.world
         no_action = np.full(env.act_dim, np.nan)
         if world.grasp(after_step=lambda: keep(record, world, "grasp", no_action, None)):
-            env = make_env("transfer", **config)
+            env = make_env(chain[1], **config)
             obs, _ = env.reset(options={"world": world, "goal": goal})
-            info = act(env, transfer_actor, obs, record, "transfer")
+            info = act(env, transfer_actor, obs, record, chain[1])
         else:
             info = {"success": False, "event": "grasp failed"}
     steps = len(record["frames"])

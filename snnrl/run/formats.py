@@ -1,4 +1,5 @@
-"""The two file formats of a run (SPEC §8): training checkpoints and evaluation records.
+"""The two file formats of a run (design §8), training checkpoints and evaluation records,
+and the actor a checkpoint holds (`actor_from_checkpoint`).
 
 A training checkpoint (`checkpoints/<task>-<agent>-seed<s>.npz`) holds train()'s two
 actors, "best/<name>" (the weights of the best check) and "final/<name>", and a
@@ -19,11 +20,11 @@ import json
 
 import numpy as np
 
-from snnrl.configs import LOW_STARTS, TASKS, TRAIN_CONFIGS
 from snnrl.files import UnreadableFile, read_npz, save_npz
-from snnrl.tasks import env_settings
+from snnrl.experiments import Protocol, check_choice, load_actor
+from snnrl.tasks import TASKS, env_settings
 
-TRAINING, RECORDS = "snnrl.training", "snnrl.records"
+TRAINING, RECORDS = "snnrl.training", "snnrl.run.formats"
 
 
 class OtherSettings(ValueError):
@@ -59,11 +60,13 @@ def training_settings(protocol_dict, task):
 def training_header(task, protocol_dict):
     """Everything besides the code that a training of task depends on."""
     return {"protocol": training_settings(protocol_dict, task), "env": as_json(env_settings(task)),
-            "configs": as_json(TRAIN_CONFIGS[task]), "low_starts": as_json(LOW_STARTS[task])}
+            "configs": as_json(TASKS[task].train), "low_starts": as_json(TASKS[task].low_starts)}
 
 
-def save_training(path, result, protocol):
-    """train()'s result (its actors, curve and checks) and the settings it was made under."""
+def save_training(path, result, protocol=None):
+    """train()'s result (its actors, curve and checks) and the settings it was made under
+    (`protocol`: the one train() was given; None: the default, as train() takes it)."""
+    protocol = protocol or Protocol()
     arrays = {f"best/{k}": v for k, v in result["best_actor"].items()}
     arrays.update({f"final/{k}": v for k, v in result["final_actor"].items()})
     meta = {k: v for k, v in result.items() if k not in ("best_actor", "final_actor")}
@@ -94,6 +97,21 @@ def load_training(path, protocol):
     if changed:
         raise OtherSettings(f"{path} was trained with other settings ({', '.join(changed)})")
     return {**header["meta"], "best_actor": best, "final_actor": final}
+
+
+def actor_from_checkpoint(path, which="best", rng=None, task=None, agent=None):
+    """(actor, header) of a training checkpoint (save_training): its best-check or final
+    weights in an actor built as the checkpoint's protocol says. With `task` (and `agent`),
+    a checkpoint of another is refused (ValueError)."""
+    check_choice("weights", which, ("best", "final"))
+    header, best, final = read_training(path)
+    meta = header["meta"]
+    if task not in (None, meta["task"]) or agent not in (None, meta["agent"]):
+        raise ValueError(f"{path} is a {meta['task']} checkpoint of {meta['agent']}; "
+                         f"{task or meta['task']}{f' of {agent}' if agent else ''} is needed here")
+    protocol = Protocol.from_settings(header["protocol"], meta["task"])
+    state = best if which == "best" else final
+    return load_actor(meta["task"], meta["agent"], state, protocol, np.random.default_rng(rng)), header
 
 
 # ---- evaluation records -------------------------------------------------------------

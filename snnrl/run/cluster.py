@@ -1,5 +1,5 @@
-"""A run's jobs on a Dask cluster (SPEC §14; the optional extra `cluster`): the executor
-interface of snnrl.executors, backed by `dask.distributed`.
+"""A run's jobs on a Dask cluster (design §14; the optional extra `cluster`): the executor
+interface of snnrl.run.executors, backed by `dask.distributed`.
 
     reproduce.py --dask tcp://scheduler:8786      # a running scheduler and its workers
     reproduce.py --dask local                     # a LocalCluster on 127.0.0.1, --jobs workers
@@ -20,7 +20,7 @@ import uuid
 import distributed
 
 from snnrl import blas
-from snnrl.executors import ClusterUnavailable, say
+from snnrl.run.log import say
 
 TOPIC = "snnrl"
 
@@ -43,16 +43,14 @@ class DaskExecutor:
 
     def __init__(self, address, workers=2, connect_timeout=5):
         self.cluster, self.starts = None, {}
-        try:
-            if address == "local":
-                self.cluster = distributed.LocalCluster(
-                    n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                    dashboard_address="127.0.0.1:0", silence_logs=40)
-                self.client = distributed.Client(self.cluster)
-            else:
-                self.client = distributed.Client(address, timeout=connect_timeout)
-        except (OSError, TimeoutError) as err:
-            raise ClusterUnavailable(f"cannot reach the Dask scheduler at {address}: {err}") from None
+        # an unreachable scheduler raises OSError or TimeoutError (executors.make_executor says so)
+        if address == "local":
+            self.cluster = distributed.LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address="127.0.0.1:0", silence_logs=40)
+            self.client = distributed.Client(self.cluster)
+        else:
+            self.client = distributed.Client(address, timeout=connect_timeout)
         self.client.subscribe_topic(TOPIC, self._event)
         if self.client.dashboard_link:
             say(f"[dask] dashboard: {self.client.dashboard_link}")

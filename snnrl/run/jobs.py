@@ -1,49 +1,30 @@
-"""The jobs of a run (reproduce.py, SPEC §8, §14): each training, evaluation and chained
-evaluation is a job whose result lands in one file under the output folder.
+"""The jobs of a run (design §8, §14): each training and each evaluation is a job whose
+result lands in one file under the output folder.
 
 A job's *work* is pure computation: it runs wherever the executor puts it (this
 process, a local worker process, a Dask worker) and returns its result. Everything
 that touches the output folder happens here, in the one process that runs `run_jobs`:
-reusing a finished file, setting a damaged one aside, writing results atomically. So
-an interrupted run resumes, no shared file system is needed, and a damaged file costs
-only its own job (SPEC §14; snnrl.files).
+reusing a finished file, setting aside one that cannot be reused (damaged, or made
+under other settings: never written over), writing results atomically. So an
+interrupted run resumes, no shared file system is needed, and a damaged file costs
+only its own job (design §14; snnrl.files).
 """
 
 import os
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from snnrl.configs import GENERALISATION_CONFIGS, GENERALISATION_SEED
-from snnrl.executors import say
-from snnrl.experiments import (SpikeTally, check_order, evaluate, evaluate_chained, load_actor,
-                               summarise, train)
+from snnrl.experiments import SpikeTally, agent_of, evaluate, evaluate_chained, load_actor, summarise, train
+from snnrl.placements import GENERALISATION_SEED
 from snnrl.files import UnreadableFile
-from snnrl.records import (OtherSettings, as_json, digest, load_records, load_training,
-                           save_records, save_training)
-
-
-def progress_printer(prefix, log=say, every=10):
-    """A train() progress callback: `prefix` (task, agent, seed), episode, recent success,
-    the best check so far, an ETA."""
-    history = []
-
-    def callback(p):
-        history.append(bool(p["success"]))
-        episode, episodes = p["episode"], p["episodes"]
-        if episode % every and episode != episodes:
-            return
-        eta = p["elapsed"] / episode * (episodes - episode)
-        best = max(zip(p["checks"], p["low_start_checks"]), key=lambda c: check_order(*c)) \
-            if p["checks"] else None
-        low_text = f" (low starts {best[1][1]:.2f})" if best and best[1][1] is not None else ""
-        best_text = f"best check {best[0][1]:.2f}{low_text} @ {best[0][0]}" if best else "no check yet"
-        log(f"{prefix} episode {episode}/{episodes}  success (last 20) {np.mean(history[-20:]):.2f}  "
-            f"{best_text}  {p['elapsed']:.0f} s, ETA {eta:.0f} s")
-    return callback
+from snnrl.run.formats import (OtherSettings, as_json, digest, load_records, load_training, save_records,
+                               save_training)
+from snnrl.run.log import progress_printer, say
+from snnrl.tasks import task_of
 
 
 # ---- the work of each kind of job (runs in a worker) ---------------------------------
@@ -55,15 +36,15 @@ def training_work(task, agent, seed, protocol, label, log=say):
 
 def evaluation_work(task, agent, seed, protocol, label, result, log=say):
     """The best-check actor on the evaluation environments (records kept) and the final
-    actor (summary only, unless it is the best one: then the same records, SPEC §7)."""
+    actor (summary only, unless it is the best one: then the same records, design §7)."""
     key = evaluation_key(protocol.eval_trials[task], result)
     rng = np.random.default_rng(seed)
     tally = SpikeTally()
     best = load_actor(task, agent, result["best_actor"], protocol, rng)
     records = evaluate(task, best, key["trials"], seed, tally=tally)
-    if digest(result["final_actor"]) == key["actor"] and protocol.encoding == "deterministic":
+    if digest(result["final_actor"]) == key["actor"] and not agent_of(agent).acts_at_random(protocol):
         final = summarise(records)   # the same weights, the same trials: the same records
-    else:   # other weights, or Bernoulli input spikes (drawn anew from the actor's stream)
+    else:   # other weights, or an actor that draws anew when it acts (Bernoulli input spikes)
         final = load_actor(task, agent, result["final_actor"], protocol, rng)
         final = summarise(evaluate(task, final, key["trials"], seed))
     extra = {**key, "final": final, "actions": tally.actions,
@@ -74,32 +55,27 @@ def evaluation_work(task, agent, seed, protocol, label, result, log=say):
     return records, extra
 
 
-def chained_work(agent, seed, protocol, reach, transfer, log=say):
-    """Reach -> scripted grasp -> transfer with the two best-check actors of (agent, seed)."""
+def chained_work(task, agent, seed, protocol, parts, log=say):
+    """The chain of `task` (reach -> scripted grasp -> transfer) with the best-check actors
+    of (agent, seed) of its parts, `parts` their training results."""
     rng = np.random.default_rng(seed)
-    reach_actor = load_actor("reach", agent, reach["best_actor"], protocol, rng)
-    transfer_actor = load_actor("transfer", agent, transfer["best_actor"], protocol, rng)
-    key = chained_key(protocol.chained_trials, reach, transfer)
-    records = evaluate_chained(reach_actor, transfer_actor, key["trials"], seed)
-    log(f"[chained {agent} seed {seed}] evaluated: success {summarise(records)['success_mean']:.3f}")
+    actors = [load_actor(part, agent, result["best_actor"], protocol, rng)
+              for part, result in zip(task_of(task).chain, parts)]
+    key = chained_key(protocol.chained_trials, parts)
+    records = evaluate_chained(*actors, key["trials"], seed, task=task)
+    log(f"[{task} {agent} seed {seed}] evaluated: success {summarise(records)['success_mean']:.3f}")
     return records, key
 
 
 def generalisation_work(task, agent, seed, protocol, label, result, log=say):
-    """The best-check actor on the generalisation configurations (SPEC §13), in one batch."""
+    """The best-check actor on the generalisation placements (design §13), in one batch."""
     actor = load_actor(task, agent, result["best_actor"], protocol, np.random.default_rng(seed))
     key = generalisation_key(protocol, result)
-    configs = GENERALISATION_CONFIGS[task][:protocol.generalisation_configs]
-    records = evaluate(task, actor, key["trials"], seed, configs, together=True)
+    placements = task_of(task).generalisation[:protocol.generalisation_configs]
+    records = evaluate(task, actor, key["trials"], seed, placements, together=True)
     log(f"[{task} {label} seed {seed}] generalisation: success {summarise(records)['success_mean']:.3f} "
         f"on {len(records)} configurations")
     return records, key
-
-
-def generalisation_key(protocol, result):
-    """What a generalisation record must match to be reused: the trials, the actor, the set."""
-    return {"trials": protocol.generalisation_trials, "actor": digest(result["best_actor"]),
-            "configs": [GENERALISATION_SEED, protocol.generalisation_configs]}
 
 
 def evaluation_key(trials, result):
@@ -107,9 +83,15 @@ def evaluation_key(trials, result):
     return {"trials": trials, "actor": digest(result["best_actor"])}
 
 
-def chained_key(trials, reach, transfer):
-    """What a chained record must match to be reused: the trials and both actors."""
-    return {"trials": trials, "actors": [digest(reach["best_actor"]), digest(transfer["best_actor"])]}
+def chained_key(trials, parts):
+    """What a chained record must match to be reused: the trials and every part's actor."""
+    return {"trials": trials, "actors": [digest(result["best_actor"]) for result in parts]}
+
+
+def generalisation_key(protocol, result):
+    """What a generalisation record must match to be reused: the trials, the actor, the set."""
+    return {"trials": protocol.generalisation_trials, "actor": digest(result["best_actor"]),
+            "configs": [GENERALISATION_SEED, protocol.generalisation_configs]}
 
 
 # ---- jobs and their files ---------------------------------------------------------------
@@ -126,7 +108,7 @@ class Job:
     load: object
     save: object
     deps: tuple = ()
-    kind: str = field(default="")
+    kind: str = ""
 
 
 def job_label(name):
@@ -147,52 +129,43 @@ def training_job(out_dir, task, agent, seed, protocol, label=None):
                lambda path, result: save_training(path, result, protocol), kind="trainings")
 
 
-def evaluation_job(out_dir, task, agent, seed, protocol, label=None):
-    label = label or agent
-    train_name = ("train", task, label, seed)
-
+def records_job(name, path, work, args, key, deps, kind):
+    """A job whose result is evaluation records, reused when its header matches `key(results)`."""
     def load(path, results):
         records, extra = load_records(path)
-        key = evaluation_key(protocol.eval_trials[task], results[train_name])
-        if any(extra.get(k) != v for k, v in key.items()):
-            raise OtherSettings(f"{path} evaluated another actor or another number of trials")
+        expected = as_json(key(results))
+        if any(extra.get(k) != v for k, v in expected.items()):
+            raise OtherSettings(f"{path} evaluated other actors or under other settings")
         return records, extra
 
-    return Job(("eval", task, label, seed), job_path(out_dir, "evals", task, label, seed),
-               evaluation_work, lambda r: (task, agent, seed, protocol, label, r[train_name]),
-               load, lambda path, result: save_records(path, *result), deps=(train_name,),
-               kind="evaluations")
+    return Job(name, path, work, args, load, lambda path, result: save_records(path, *result), deps, kind)
+
+
+def evaluation_job(out_dir, task, agent, seed, protocol, label=None):
+    """The evaluation of a trained task's checkpoint, or a chained task's evaluation of its
+    parts' checkpoints."""
+    label = label or agent
+    parts = task_of(task).chain
+    if parts:
+        deps = tuple(("train", part, agent, seed) for part in parts)
+        return records_job(
+            ("eval", task, agent, seed), job_path(out_dir, "evals", task, agent, seed), chained_work,
+            lambda r: (task, agent, seed, protocol, [r[d] for d in deps]),
+            lambda r: chained_key(protocol.chained_trials, [r[d] for d in deps]), deps, "chained evaluations")
+    train_name = ("train", task, label, seed)
+    return records_job(
+        ("eval", task, label, seed), job_path(out_dir, "evals", task, label, seed), evaluation_work,
+        lambda r: (task, agent, seed, protocol, label, r[train_name]),
+        lambda r: evaluation_key(protocol.eval_trials[task], r[train_name]), (train_name,), "evaluations")
 
 
 def generalisation_job(out_dir, task, agent, seed, protocol, label=None):
     label = label or agent
     train_name = ("train", task, label, seed)
-
-    def load(path, results):
-        records, extra = load_records(path)
-        if extra != as_json(generalisation_key(protocol, results[train_name])):
-            raise OtherSettings(f"{path} evaluated another actor or other configurations")
-        return records, extra
-
-    return Job(("generalisation", task, label, seed), job_path(out_dir, "evals", "generalisation", task, label, seed),
-               generalisation_work, lambda r: (task, agent, seed, protocol, label, r[train_name]),
-               load, lambda path, result: save_records(path, *result), deps=(train_name,),
-               kind="generalisation evaluations")
-
-
-def chained_job(out_dir, agent, seed, protocol):
-    deps = (("train", "reach", agent, seed), ("train", "transfer", agent, seed))
-
-    def load(path, results):
-        records, extra = load_records(path)
-        if extra != chained_key(protocol.chained_trials, *(results[d] for d in deps)):
-            raise OtherSettings(f"{path} evaluated other actors or another number of trials")
-        return records, extra
-
-    return Job(("chained", agent, seed), job_path(out_dir, "evals", "chained", agent, seed),
-               chained_work, lambda r: (agent, seed, protocol, *(r[d] for d in deps)),
-               load, lambda path, result: save_records(path, *result), deps=deps,
-               kind="chained evaluations")
+    return records_job(
+        ("generalisation", task, label, seed), job_path(out_dir, "evals", "generalisation", task, label, seed),
+        generalisation_work, lambda r: (task, agent, seed, protocol, label, r[train_name]),
+        lambda r: generalisation_key(protocol, r[train_name]), (train_name,), "generalisation evaluations")
 
 
 # ---- running them -----------------------------------------------------------------------
@@ -206,32 +179,32 @@ class JobFailed(RuntimeError):
         super().__init__(f"job {' '.join(map(str, job.name))} failed:\n{details}")
 
 
-def set_aside(path):
-    """Rename a damaged file out of the way, never over another: it may be all that is left
-    of a training. Returns the new path."""
+def set_aside(path, why="damaged"):
+    """Rename a file that cannot be reused out of the way, never over another: it may be
+    all that is left of a training. Returns the new path."""
     for n in range(1, 1000):
-        aside = path.with_name(f"{path.name}.damaged" + (f"-{n}" if n > 1 else ""))
+        aside = path.with_name(f"{path.name}.{why}" + (f"-{n}" if n > 1 else ""))
         if not aside.exists():
             os.replace(path, aside)
             return aside
-    raise OSError(f"too many damaged copies of {path}")
+    raise OSError(f"too many set-aside copies of {path}")
 
 
-def reuse(job, results, log, redone):
-    """The job's finished result from its file, or None if it must be (re)done."""
+def reuse(job, results, log, set_apart):
+    """The job's finished result from its file, or None if it must be (re)done. A file that
+    cannot be reused is renamed aside (`set_apart` lists it), never written over."""
     if not job.path.exists():
         return None
     label = job_label(job.name)
     try:
         result = job.load(job.path, results)
-    except UnreadableFile as err:
-        aside = set_aside(job.path)
-        redone.append({"job": " ".join(map(str, job.name)), "path": str(job.path),
-                       "reason": err.reason, "kept_as": str(aside)})
-        log(f"{label} {err.reason}: kept as {aside.name}, doing the job again")
-        return None
-    except OtherSettings as err:
-        log(f"{label} {err}: doing the job again")
+    except (UnreadableFile, OtherSettings) as err:
+        damaged = isinstance(err, UnreadableFile)
+        aside = set_aside(job.path, "damaged" if damaged else "other-settings")
+        reason = err.reason if damaged else f"made under other settings ({err})"
+        set_apart.append({"job": " ".join(map(str, job.name)), "path": str(job.path),
+                          "reason": reason, "kept_as": str(aside)})
+        log(f"{label} {reason}: kept as {aside.name}, doing the job again")
         return None
     log(f"{label} reusing {job.path}")
     return result
@@ -239,7 +212,7 @@ def reuse(job, results, log, redone):
 
 def run_jobs(jobs, executor, retrain=False, log=say, started=None):
     """Run `jobs` (in dependency order) on `executor`; reuse finished files unless
-    `retrain`. Returns ({job name: result}, [files redone because damaged])."""
+    `retrain`. Returns ({job name: result}, [files set aside and redone])."""
     started = time.time() if started is None else started
     results, redone, running = {}, [], {}
     waiting = list(jobs)
@@ -277,6 +250,10 @@ def run_jobs(jobs, executor, retrain=False, log=say, started=None):
                 except Exception as err:
                     raise JobFailed(job, err) from None
                 job.path.parent.mkdir(parents=True, exist_ok=True)
+                if job.path.exists():   # --retrain: the earlier file is kept, not written over
+                    aside = set_aside(job.path, "before-retrain")
+                    redone.append({"job": " ".join(map(str, job.name)), "path": str(job.path),
+                                   "reason": "retrained (--retrain)", "kept_as": str(aside)})
                 job.save(job.path, result)
                 done(job, result)
     finally:

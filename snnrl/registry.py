@@ -1,0 +1,207 @@
+"""The two registries: every task and every agent a run knows is declared once, here
+defined and filled by the modules that build them (snnrl.tasks declares the tasks,
+snnrl.experiments the agents and the comparisons the tables draw).
+
+A declaration holds everything a run needs of its task or agent; the protocol, the job
+plan, metrics, report, figures, views and the Gymnasium ids read the declarations, so a
+task or an agent is added in one place: `register(Task(...))`, `register(Agent(...))`.
+Read them through snnrl.tasks.TASKS and snnrl.experiments.AGENTS, which are these dicts
+with the declarations in.
+"""
+
+import zlib
+from dataclasses import dataclass, field, replace
+
+from snnrl import placements
+
+@dataclass(frozen=True)
+class Figure:
+    """One figure a task draws from its evaluation records (snnrl.results.figures): `kind`
+    names the drawing, `file` the PNG, `agent` whose records it shows (None: every agent)."""
+
+    kind: str           # "elliptical", "success_bars", "time_bars", "heatmaps", "end_to_end"
+    file: str
+    title: str
+    agent: str = None
+    options: dict = field(default_factory=dict)   # e.g. heatmaps' desired path: {"desired": "reach"}
+
+
+@dataclass(frozen=True)
+class Task:
+    """Everything a run needs of one task. A trained task has an `env`; a task with a
+    `chain` is an evaluation of trained tasks in sequence in one world (chained)."""
+
+    name: str
+    env: type = None
+    """the GantryEnv subclass (its max_episode_steps_default is the episode's budget)"""
+    stream: int = None
+    """the task's random stream: evaluation placements, trial jitter, generalisation set.
+    Fixed by the task itself (None: a number derived from its name), never by its position,
+    so adding a task moves no other task's draws"""
+    train: tuple = ()
+    """training placements: episodes cycle through them (§4.2, design §7)"""
+    evaluation: tuple = None
+    """the evaluation environments (§4.1); None: placements.EVAL_SIZE drawn from the stream"""
+    low_starts: tuple = ()
+    """placements that break ties between training checks (design §6)"""
+    trials: int = 50
+    """evaluation trials per environment (§4.1, §4.2, design §7)"""
+    update_every: int = 1
+    """environment steps per gradient update (docs/tuning.md#updates-per-step)"""
+    chain: tuple = ()
+    """tasks run one after the other in one world, each by its own trained actor"""
+    generalise: bool = False
+    """also evaluate on placements.GENERALISATION_SIZE placements over the workspace (design §13)"""
+    plain: bool = False
+    """also train the paper's algorithm (plain DDPG) beside the default, row "<name>_plain" """
+    table: str = None
+    """the table the task is a row of (None: a table of its own)"""
+    caption: str = ""
+    """the caption of its own table"""
+    row: str = None
+    """its row's label in another task's table"""
+    paper: dict = None
+    """the paper's numbers: {agent: {"success": (mean, std), "time": (mean, std)}}"""
+    figures: tuple = ()
+    """Figure declarations"""
+    views: bool = False
+    """an episode GIF per agent of seed 0's best checkpoints (snnrl.results.animation)"""
+    gym_id: str = None
+    """the Gymnasium id (snnrl.gym), if any"""
+    training_cost: float = 1.0
+    """relative wall time of a training: the plan starts the longest first"""
+    generalisation: tuple = None
+    """the generalisation placements; None: drawn at registration if `generalise`"""
+
+    @property
+    def trained(self):
+        return self.env is not None
+
+    @property
+    def max_episode_steps(self):
+        return self.env.max_episode_steps_default if self.env else None
+
+    @property
+    def has_start(self):
+        """Whether a placement has a gripper start (transfer starts at the box)."""
+        return "start" in (self.env or task_of(self.chain[0]).env).option_keys
+
+
+TASKS = {}
+
+
+def _register_task(task):
+    """Check a declaration, draw its placements (stream, evaluation, generalisation) and
+    add it to TASKS."""
+    if task.name in TASKS:
+        raise ValueError(f"task {task.name!r} is declared already")
+    if not (task.env is None) ^ (not task.chain):
+        raise ValueError(f"task {task.name!r} needs an env or a chain, not both")
+    if task.trained and (task.env.task != task.name or not task.train):
+        raise ValueError(f"task {task.name!r} needs an env whose .task is {task.name!r} and training placements")
+    unknown = [t for t in task.chain if t not in TASKS or not TASKS[t].trained]
+    if unknown:
+        raise ValueError(f"task {task.name!r} chains {unknown}, which are not trained tasks")
+    stream = zlib.crc32(task.name.encode()) if task.stream is None else task.stream
+    task = replace(task, stream=stream)
+    if task.evaluation is None:
+        task = replace(task, evaluation=placements.evaluation_set(stream, task.train, task.has_start))
+    if task.generalisation is None:
+        taken = list(task.train) + list(task.evaluation)
+        drawn = placements.generalisation_set(stream, taken, task.has_start) if task.generalise else ()
+        task = replace(task, generalisation=drawn)
+    TASKS[task.name] = task
+    return task
+
+
+def task_of(name):
+    """The declaration of task `name`; ValueError naming the valid ones otherwise."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}")
+    return TASKS[name]
+
+
+def trained_tasks():
+    """The names of the tasks with an environment, in declaration order."""
+    return [name for name, task in TASKS.items() if task.trained]
+
+
+AGENTS, COMPARISONS = {}, []
+
+
+@dataclass(frozen=True)
+class Agent:
+    """Everything a run needs of one agent: its actor, its configuration, its names."""
+
+    name: str
+    """its key in file names and metrics.json (e.g. "hybrid", "ddpg")"""
+    make_actor: object
+    """make_actor(obs_dim, act_dim, protocol, rng) -> an actor: __call__(obs) -> Tensor in
+    [-1, 1], parameters(), state_dict(), load_state_dict() (ddpg.DDPG's contract)"""
+    label: str
+    """its column in tables and legend in figures (e.g. "Hybrid DDPG")"""
+    short: str = None
+    """its name in differences and verdicts: "hybrid" (hybrid − DDPG, "hybrid ahead")"""
+    noun: str = None
+    """its name in sentences (e.g. "the hybrid agent")"""
+    kind: str = "other"
+    """"spiking" (energy in synaptic operations, spike rasters, NIR export) or "mlp" (energy
+    in multiply-accumulates); any other kind has no energy figure"""
+    changes: dict = field(default_factory=dict)
+    """Protocol changes it trains under (experiments.changed_protocol); {}: the run's protocol"""
+    color: str = "tab:grey"
+    """its colour in figures"""
+    training_cost: float = 1.0
+    """relative cost of its updates: the plan starts the longest trainings first"""
+
+    def acts_at_random(self, protocol):
+        """Whether acting draws random numbers (Bernoulli input spikes), so that the same
+        weights on the same trials need not act alike twice."""
+        return self.kind == "spiking" and protocol.encoding == "bernoulli"
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A comparison the tables draw (design §13): `treatment` against `baseline`."""
+
+    treatment: str
+    baseline: str
+    claim: str
+    """the claim a verdict for the treatment supports"""
+
+
+def register(declaration):
+    """Add a Task or an Agent to its registry (Task: after drawing its placements) or a
+    Comparison to the comparisons. Returns the completed declaration."""
+    if isinstance(declaration, Task):
+        return _register_task(declaration)
+    if isinstance(declaration, Agent):
+        if declaration.name in AGENTS:
+            raise ValueError(f"agent {declaration.name!r} is declared already")
+        agent = replace(declaration, short=declaration.short or declaration.name,
+                        noun=declaration.noun or declaration.label)
+        AGENTS[agent.name] = agent
+        return agent
+    if isinstance(declaration, Comparison):
+        unknown = [a for a in (declaration.treatment, declaration.baseline) if a not in AGENTS]
+        if unknown:
+            raise ValueError(f"comparison of undeclared agents {unknown}")
+        COMPARISONS.append(declaration)
+        return declaration
+    raise TypeError(f"a Task, an Agent or a Comparison, got {declaration!r}")
+
+
+def unregister(name):
+    """Remove a declared task or agent (tests declare their own), and its comparisons."""
+    if name in TASKS:
+        del TASKS[name]
+    else:
+        del AGENTS[name]
+        COMPARISONS[:] = [c for c in COMPARISONS if name not in (c.treatment, c.baseline)]
+
+
+def agent_of(name):
+    """The declaration of agent `name`; ValueError naming the valid ones otherwise."""
+    if name not in AGENTS:
+        raise ValueError(f"unknown agent {name!r}; valid agents: {', '.join(AGENTS)}")
+    return AGENTS[name]

@@ -1,0 +1,206 @@
+"""The job plan of a run (design §8): what `python reproduce.py` does, callable from Python.
+
+    from snnrl.run.plan import Options, run
+    metrics = run(Options(quick=True))          # the dict written to results/quick/metrics.json
+
+`Options` are reproduce.py's flags. `job_list` reads the task and agent registries: every
+agent trained on every trained task asked for (or needed by a chained one), the paper's
+algorithm (plain DDPG) beside the default on the tasks declared `plain`, the ablations if
+asked; then what needs the trainings: evaluations, generalisation evaluations, chained
+evaluations. `run` takes the output folder's lock, measures the machine's speed, runs the
+jobs on the executor (snnrl.run.executors) and writes the outputs (snnrl.run.outputs).
+
+    plan (Options -> jobs) -> run_jobs (jobs -> executor -> files under out/) -> outputs
+    (records -> metrics.json -> REPORT.md, figures, views, NIR files)
+"""
+
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from snnrl.ddpg import DDPGConfig
+from snnrl.experiments import ABLATIONS, AGENTS, Protocol, ablation_protocol, plain_variants
+from snnrl.run import jobs as J
+from snnrl.run.executors import make_executor
+from snnrl.files import FolderLock, remove_stale_temporaries
+from snnrl.run.log import say
+from snnrl.run.outputs import write_outputs
+from snnrl.tasks import TASKS, make_env, trained_tasks
+
+DEFAULT_OUT, QUICK_OUT = "results", os.path.join("results", "quick")
+
+
+@dataclass(frozen=True)
+class Options:
+    """What a run is asked to do: reproduce.py's flags."""
+
+    quick: bool = False
+    """tiny budgets, the same code path (under 2 minutes)"""
+    seeds: int = None
+    """independent training runs (None: 3; --quick: 1)"""
+    out: str = None
+    """output folder (None: results/, or results/quick/ with quick)"""
+    jobs: int = os.cpu_count() or 1
+    """parallel processes"""
+    only: tuple = None
+    """the tasks to run (None: every declared task)"""
+    agents: tuple = None
+    """the agents to train (None: every declared agent)"""
+    retrain: bool = False
+    """train and evaluate again, keeping the earlier files aside"""
+    dask: str = None
+    """a Dask scheduler's address, or "local" (snnrl.run.cluster)"""
+    ablations: bool = False
+    """also train the reach variants of experiments.ABLATIONS"""
+    episodes: int = None
+    """episodes per training environment (None: the paper's 100; quick: 2)"""
+    trials: int = None
+    """trials per evaluation environment (None: each task's; quick: 2)"""
+    update_readme: bool = False
+    """rewrite README.md's Results section with this run's tables"""
+    command: str = "python reproduce.py"
+    """the command line, for the report"""
+
+    @property
+    def tasks(self):
+        return tuple(self.only or TASKS)
+
+    @property
+    def agent_names(self):
+        return tuple(self.agents or AGENTS)
+
+    @property
+    def folder(self):
+        return Path(self.out or (QUICK_OUT if self.quick else DEFAULT_OUT))
+
+    @property
+    def seed_list(self):
+        return list(range(self.seeds or (1 if self.quick else 3)))
+
+    @property
+    def is_default(self):
+        """The full default run: the paper's budgets, every task and agent, 3 seeds."""
+        return not (self.quick or self.episodes or self.trials or self.seeds not in (None, 3)
+                    or self.only or self.agents)
+
+
+def make_protocol(options):
+    """The run's Protocol: the defaults, --quick's tiny budgets, --episodes and --trials."""
+    trained = trained_tasks()
+    if options.quick:
+        protocol = Protocol(episodes_per_env=2, actor_hidden=(64, 64), select_every=2, select_trials=1,
+                            eval_trials={task: 2 for task in trained}, chained_trials=2,
+                            generalisation_configs=20, generalisation_trials=1,
+                            ddpg=DDPGConfig(critic_hidden=(64, 64), batch_size=32, warmup_steps=100,
+                                            noise_decay_steps=1000))
+    else:
+        protocol = Protocol()
+    if options.episodes:
+        protocol = replace(protocol, episodes_per_env=options.episodes)
+    if options.trials:
+        protocol = replace(protocol, eval_trials={task: options.trials for task in trained},
+                           chained_trials=options.trials, generalisation_trials=options.trials)
+    return protocol
+
+
+def machine_speed(steps=2000):
+    """Reach control steps per second on one core, random actions, resets included (what
+    benchmarks/bench_world.py counts): the wall times of a run scale with it, so the
+    report gives it beside them. Measured before the trainings start; other work on the
+    machine at the time lowers it, as it lengthens the run."""
+    env, rng = make_env("reach", seed=0), np.random.default_rng(0)
+    env.reset()
+    start = time.perf_counter()
+    for action in rng.uniform(-1.0, 1.0, (steps, env.act_dim)):
+        if any(env.step(action)[2:4]):   # terminated or truncated
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def training_variants(options, protocol):
+    """(task, agent, label, protocol) of every training of the run, the longest first (so
+    short jobs fill the run's last minutes): label None is the agent's default training."""
+    only, agents = options.tasks, options.agent_names
+    trained = [t for t in trained_tasks() if t in only or any(t in TASKS[c].chain for c in only)]
+    plain = ablation_protocol(protocol, {"plain": True})
+    variants = [(task, agent, None, protocol) for task in trained for agent in agents]
+    variants += [(task, agent, label, plain) for task in trained if TASKS[task].plain and task in only
+                 for label, agent in plain_variants(agents).items()]
+    if options.ablations:
+        variants += [("reach", agent, label, ablation_protocol(protocol, changes))
+                     for label, (agent, changes) in ABLATIONS.items()]
+    variants.sort(key=lambda v: (-AGENTS[v[1]].training_cost, -TASKS[v[0]].training_cost))
+    return variants
+
+
+def job_list(options, protocol, out, seeds):
+    """The run's jobs: trainings, then what needs them: evaluations, the generalisation
+    evaluations, the chained evaluations."""
+    only, agents = options.tasks, options.agent_names
+    variants = training_variants(options, protocol)
+    trainings = [J.training_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds]
+    evaluations = [J.evaluation_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds
+                   if t in only or label]
+    generalisation = [J.generalisation_job(out, t, a, s, protocol) for t in trained_tasks()
+                      if TASKS[t].generalise and t in only for a in agents for s in seeds]
+    chained = [J.evaluation_job(out, c, a, s, protocol) for c in only if TASKS[c].chain
+               for a in agents for s in seeds]
+    return trainings + evaluations + generalisation + chained
+
+
+def collect(results):
+    """The jobs' results as {(kind, task, label, seed): run}: kind "eval" with "records",
+    "extra" and (of a trained task) "train"; "generalisation" with "records" and "extra"."""
+    runs = {}
+    for name, result in results.items():
+        if name[0] == "train":
+            continue
+        records, extra = result
+        runs[name] = {"records": records, "extra": extra}
+        train = results.get(("train",) + name[1:])
+        if name[0] == "eval" and train is not None:
+            runs[name]["train"] = {k: v for k, v in train.items() if k not in ("best_actor", "final_actor")}
+    return runs
+
+
+class OutputUnwritable(OSError):
+    """--out names a folder that cannot be made or written to."""
+
+
+def check_writable(out):
+    """Make `out` (and its parents) and check that a file can be written there."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test.{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise OutputUnwritable(f"cannot write to the output folder {out}: {err.strerror or err}") from None
+
+
+def run(options, log=say):
+    """Run every job of `options` and write the outputs; returns the metrics dict. Raises
+    OutputUnwritable, files.FolderLocked, executors.ClusterUnavailable before any job runs,
+    jobs.JobFailed if a job's work raised."""
+    started = time.time()
+    protocol = make_protocol(options)
+    seeds, out = options.seed_list, options.folder
+    check_writable(out)
+    with FolderLock(out):
+        remove_stale_temporaries(out)
+        jobs = job_list(options, protocol, out, seeds)
+        executor = make_executor(options.jobs, options.dask)
+        speed = machine_speed()
+        where = f"the Dask cluster at {options.dask}" if options.dask else f"{options.jobs} processes"
+        log(f"[run] {sum(j.name[0] == 'train' for j in jobs)} trainings on {where}, output in {out}/ "
+            f"(this machine: {speed:,.0f} reach control steps/s on one core)")
+        try:
+            results, redone = J.run_jobs(jobs, executor, options.retrain, log=log, started=started)
+        except BaseException:
+            executor.close(abandon=True)
+            raise
+        executor.close()
+        return write_outputs(options, protocol, out, seeds, collect(results), redone, speed, started, log)
