@@ -10,19 +10,17 @@ docs/tuning.md#td3-stabilisers); `DDPGConfig.plain()` switches them off.
 """
 
 import copy
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from snnrl.autograd import Tensor, no_grad
-from snnrl.files import read_npz, save_npz
 from snnrl.nets import MLP
 from snnrl.optim import Adam, flatten
 from snnrl.settings import at_least, check_fields, fraction, positive_int, whole, widths
 
 # The four options that make TD3 of DDPG, switched off (`DDPGConfig.plain()`).
 PLAIN = dict(twin_critics=False, target_noise=0.0, policy_delay=1, preact_penalty=0.0)
-AGENT_FILE = "snnrl.agent"
 
 
 @dataclass
@@ -94,14 +92,6 @@ class DDPGConfig:
 
     def to_dict(self):
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d):
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown DDPGConfig fields {unknown}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 class ReplayBuffer:
@@ -260,37 +250,3 @@ class DDPG:
         finally:
             _set_requires_grad(critic_params, True)
         return float(loss.data)
-
-    # ---- checkpoints -------------------------------------------------------------
-    def networks(self):
-        nets = {"actor": self.actor, "target_actor": self.target_actor}
-        for k, (c, t) in enumerate(zip(self.critics, self.target_critics)):
-            nets[f"critic{k}"], nets[f"target_critic{k}"] = c, t
-        return nets
-
-    def save(self, path, meta=None):
-        """Write the networks and `meta` (e.g. task, agent, episode) to an .npz, atomically."""
-        arrays = {f"{name}/{key}": t.data for name, net in self.networks().items()
-                  for key, t in net.state_dict().items()}
-        save_npz(path, arrays, {"format": AGENT_FILE, "config": self.config.to_dict(),
-                                "obs_dim": self.obs_dim, "act_dim": self.act_dim, "meta": meta or {}})
-
-    def load(self, path, expect_meta=None):
-        """Load networks from `save()`; refuse a checkpoint of other sizes or other `meta`
-        (ValueError), or a damaged one (snnrl.files.UnreadableFile)."""
-        header, arrays = read_npz(path, AGENT_FILE)
-        if (header.get("obs_dim"), header.get("act_dim")) != (self.obs_dim, self.act_dim):
-            raise ValueError(f"checkpoint {path} is for obs_dim={header.get('obs_dim')}, act_dim="
-                             f"{header.get('act_dim')}; this agent has {self.obs_dim}, {self.act_dim}")
-        meta = header.get("meta", {})
-        for key, value in (expect_meta or {}).items():
-            if meta.get(key) != value:
-                raise ValueError(f"checkpoint {path} has {key}={meta.get(key)!r}, expected {value!r}")
-        for name, net in self.networks().items():
-            prefix = name + "/"
-            state = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
-            try:
-                net.load_state_dict(state)
-            except ValueError as err:
-                raise ValueError(f"checkpoint {path}, {name}: {err}") from None
-        return meta

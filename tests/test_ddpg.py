@@ -177,29 +177,6 @@ def test_no_bootstrap_through_a_terminal_transition():
 
 
 @pytest.mark.parametrize("kind", ["ddpg", "hybrid"])
-def test_checkpoint_round_trip_and_refusals(kind, tmp_path):
-    agent = small_agent(kind, seed=1, warmup_steps=50)
-    train_point(agent, episodes=5)
-    path = tmp_path / "agent.npz"
-    agent.save(path, meta={"task": "point", "agent": kind})
-    assert not list(tmp_path.glob("*.tmp"))
-    fresh = small_agent(kind, seed=2)
-    assert fresh.load(path, expect_meta={"task": "point"}) == {"task": "point", "agent": kind}
-    obs = np.linspace(-1, 1, 7, dtype=np.float32)[:, None]
-    if kind == "hybrid":
-        agent.actor.encoding = fresh.actor.encoding = "deterministic"
-    np.testing.assert_array_equal(agent.actor(obs).data, fresh.actor(obs).data)
-    with pytest.raises(ValueError, match="task='point', expected 'reach'"):
-        fresh.load(path, expect_meta={"task": "reach"})
-    wider = DDPG(MLP((1, 16, 1), "relu", "tanh"), 1, 1, DDPGConfig(critic_hidden=(32, 32)))
-    with pytest.raises(ValueError, match=r"actor: state dict does not fit: .*layers.0.weight: expected \(1, 16\), got \(\d, 32\)"):
-        wider.load(path)
-    other_dims = DDPG(MLP((3, 1), "relu", "tanh"), 3, 1)
-    with pytest.raises(ValueError, match="obs_dim=1, act_dim=1; this agent has 3, 1"):
-        other_dims.load(path)
-
-
-@pytest.mark.parametrize("kind", ["ddpg", "hybrid"])
 def test_same_seed_same_training_bit_for_bit(kind):
     a, b = small_agent(kind, seed=3, warmup_steps=50), small_agent(kind, seed=3, warmup_steps=50)
     train_point(a, episodes=8)
@@ -221,9 +198,6 @@ def test_act_refuses_wrong_shapes_and_clips():
 def test_plain_config_switches_the_stabilisers_off():
     cfg = DDPGConfig.plain()
     assert (cfg.twin_critics, cfg.target_noise, cfg.policy_delay, cfg.preact_penalty) == (False, 0.0, 1, 0.0)
-    assert DDPGConfig.from_dict(DDPGConfig().to_dict()) == DDPGConfig()
-    with pytest.raises(ValueError, match="unknown DDPGConfig fields"):
-        DDPGConfig.from_dict({"gama": 0.9})
 
 
 @pytest.mark.parametrize("field, value", [
@@ -235,8 +209,6 @@ def test_plain_config_switches_the_stabilisers_off():
 def test_config_refuses_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=rf"DDPGConfig\.{field} must be"):
         DDPGConfig(**{field: value})
-    with pytest.raises(ValueError, match=rf"DDPGConfig\.{field} must be"):   # a checkpoint's too
-        DDPGConfig.from_dict({**DDPGConfig().to_dict(), field: value})
 
 
 # ---- TD3's stabilisers and the pre-activation penalty (DDPG.update, _actor_step) --------
