@@ -14,10 +14,13 @@ States start at zero on every call. The output layer's spike count over T steps 
 action (rate decoding, 2 count/T - 1), or feeds a learned linear readout per action
 (population decoding, PopSAN: Tang et al., CoRL 2020).
 
-The forward over all layers and timesteps is ONE op of the autograd graph (`stbp()`):
-it runs layer by layer, so each layer's synaptic input for all T steps is one matmul,
-and its backward is the STBP recursion written out in `lif_backward()`. `run_composed()`
-builds the same network from autograd primitives; the tests check one against the other.
+The file reads in that order: the constants and the surrogate, the encoders, then the
+network as the equations above say it, step by step from autograd primitives
+(`spike()`, `run_composed()`: the reference, whose gradient autograd derives). Then the
+same network, fused for speed: ONE op of the autograd graph (`stbp()`) that runs layer
+by layer, so each layer's synaptic input for all T steps is one matmul
+(`lif_forward()`), with the STBP recursion written out as its backward
+(`lif_backward()`). The tests check the fused op against the composed network.
 """
 
 import numpy as np
@@ -33,6 +36,12 @@ SURROGATE_SCALE = 1.0 / (2 * SURROGATE_HALF_WIDTH)  # 1/(2a) = 1: the rectangle'
 OUTPUT_BIAS_INIT = V_TH * (1 - CURRENT_DECAY)  # constant drive b: c_t -> b / (1 - alpha) = V_th
 ENCODINGS = ("bernoulli", "deterministic")
 DECODINGS = ("rate", "population")
+
+
+def surrogate(voltage):
+    """dH/dv ~= 1/(2a) on |v - V_th| < a, else 0 (the rectangle of STBP, Wu et al. 2018)."""
+    window = np.abs(voltage - V_TH) < SURROGATE_HALF_WIDTH
+    return window.astype(voltage.dtype) * SURROGATE_SCALE
 
 
 # ---- encoders ----------------------------------------------------------------
@@ -63,7 +72,47 @@ def encode_deterministic(obs, timesteps, dtype=np.float32):
     return np.diff(crossed, axis=0).astype(dtype)
 
 
-# ---- one LIF layer over T steps: forward and its STBP backward ------------------
+# ---- the network, composed from autograd primitives (the reference) -------------
+
+def spike(v, ramp=False):
+    """Autograd primitive o = H(v - V_th) with the rectangular surrogate as its backward."""
+    if ramp:
+        out = np.clip((v.data - V_TH + SURROGATE_HALF_WIDTH) * SURROGATE_SCALE, 0, 1)
+    else:
+        out = (v.data > V_TH).astype(v.dtype)
+    return op(out, (v,), lambda g: (g * surrogate(v.data),))
+
+
+def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=False, record=None):
+    """The rate [B, n_out] (and, `with_voltage`, the mean voltage - V_th) of the LIF layers
+    with parameters [W_0, b_0, W_1, b_1, ...] for input spikes [T, B, n_in], step by step
+    from autograd primitives: slow, the reference that stbp() below is checked against.
+    `record`, a list, receives each layer's spike arrays [T, B, n], as stbp()'s does."""
+    x_t = [Tensor(s) for s in spikes]
+    layer_spikes = [np.asarray(spikes)]
+    T = len(x_t)
+    for W, b in zip(params[0::2], params[1::2]):
+        c = v = o = Tensor(np.zeros((spikes.shape[1], W.shape[1]), W.dtype))
+        out_t, v_sum = [], 0.0
+        for x in x_t:
+            c = c * CURRENT_DECAY + x @ W + b                   # c_t = 0.5 c_{t-1} + x_t W + b
+            not_fired = 1 - (Tensor(o.data) if detach_reset else o)
+            v = v * VOLTAGE_DECAY * not_fired + c               # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
+            o = spike(v, ramp)                                  # o_t = H(v_t - V_th)
+            out_t.append(o)
+            v_sum = v + v_sum
+        x_t = out_t
+        layer_spikes.append(np.stack([o.data for o in out_t]))
+    if record is not None:
+        record[:] = layer_spikes
+    total = x_t[0]
+    for o in x_t[1:]:
+        total = total + o
+    rate = total * (1.0 / T)
+    return concat([rate, v_sum * (1.0 / T) - V_TH], axis=1) if with_voltage else rate
+
+
+# ---- the same, fused for speed: one LIF layer over T steps, its STBP backward ------
 
 def lif_forward(current, ramp=False):
     """Voltages and spikes [T, B, n] of a LIF layer driven by input currents I_t = o_t W + b.
@@ -91,12 +140,6 @@ def lif_forward(current, ramp=False):
         else:
             np.greater(v, V_TH, out=spikes[t])   # o_t = H(v_t - V_th), as 0.0 / 1.0
     return voltage, spikes
-
-
-def surrogate(voltage):
-    """dH/dv ~= 1/(2a) on |v - V_th| < a, else 0 (the rectangle of STBP, Wu et al. 2018)."""
-    window = np.abs(voltage - V_TH) < SURROGATE_HALF_WIDTH
-    return window.astype(voltage.dtype) * SURROGATE_SCALE
 
 
 def lif_backward(grad_spikes, voltage, spikes, detach_reset=False, grad_voltage=None):
@@ -188,42 +231,6 @@ def stbp(spikes, params, detach_reset=False, ramp=False, record=None, with_volta
                 grad_spikes = (flat @ W.T).reshape(inputs[l].shape)  # dL/do^{l-1}_t, spatial
         return grads
     return op(out, params, vjp)
-
-
-def spike(v, ramp=False):
-    """Autograd primitive o = H(v - V_th) with the rectangular surrogate as its backward."""
-    if ramp:
-        out = np.clip((v.data - V_TH + SURROGATE_HALF_WIDTH) * SURROGATE_SCALE, 0, 1)
-    else:
-        out = (v.data > V_TH).astype(v.dtype)
-    return op(out, (v,), lambda g: (g * surrogate(v.data),))
-
-
-def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=False, record=None):
-    """The same network as stbp(), step by step from autograd primitives (slow; a reference).
-    `record`, a list, receives each layer's spike arrays [T, B, n], as stbp()'s does."""
-    x_t = [Tensor(s) for s in spikes]
-    layer_spikes = [np.asarray(spikes)]
-    T = len(x_t)
-    for W, b in zip(params[0::2], params[1::2]):
-        c = v = o = Tensor(np.zeros((spikes.shape[1], W.shape[1]), W.dtype))
-        out_t, v_sum = [], 0.0
-        for x in x_t:
-            c = c * CURRENT_DECAY + x @ W + b                   # c_t = 0.5 c_{t-1} + x_t W + b
-            not_fired = 1 - (Tensor(o.data) if detach_reset else o)
-            v = v * VOLTAGE_DECAY * not_fired + c               # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
-            o = spike(v, ramp)                                  # o_t = H(v_t - V_th)
-            out_t.append(o)
-            v_sum = v + v_sum
-        x_t = out_t
-        layer_spikes.append(np.stack([o.data for o in out_t]))
-    if record is not None:
-        record[:] = layer_spikes
-    total = x_t[0]
-    for o in x_t[1:]:
-        total = total + o
-    rate = total * (1.0 / T)
-    return concat([rate, v_sum * (1.0 / T) - V_TH], axis=1) if with_voltage else rate
 
 
 # ---- the actor -------------------------------------------------------------------

@@ -4,10 +4,11 @@ Weights are stored (in, out) so a batch multiplies as `x @ W + b`, and start fro
 PyTorch's default uniform init U(-1/sqrt(in), 1/sqrt(in)) for weight and bias
 (what Tang et al.'s and Lillicrap et al.'s code ran with).
 
-A ReLU MLP runs as ONE op of the autograd graph (`relu_mlp()`, its backward written out
-beside its forward, as lif.stbp() is for the spiking actor) instead of three nodes per
-layer (matmul, add, relu), each with its temporaries; `MLP(..., fused=False)` composes the
-same network from autograd primitives, the reference the tests check it against, bit for bit.
+`MLP(..., fused=False)` composes the network from autograd primitives, three nodes per
+layer (matmul, add, relu): the readable reference. The same ReLU MLP, fused for speed,
+runs as ONE op of the autograd graph (`relu_mlp()`, at the end of the file, its backward
+written out beside its forward, as lif.stbp() is for the spiking actor) without those
+nodes and their temporaries; the tests check it against the composed one, bit for bit.
 """
 
 import numpy as np
@@ -37,41 +38,6 @@ class Linear:
         return [self.weight, self.bias]
 
 
-def relu_mlp(x, params):
-    """Fused op: z = h_L W_L + b_L with h_0 = x and h_{l+1} = relu(h_l W_l + b_l), for
-    params [W_0, b_0, W_1, b_1, ...]; the last layer has no activation (the pre-activation).
-
-    Each line does what the composed network's node does (the same numpy call on the same
-    operands), so both give the same bits; what is saved is the graph's nodes and arrays.
-    """
-    weights, biases = [p.data for p in params[0::2]], [p.data for p in params[1::2]]
-    hidden = [x.data]                                    # h_0 .. h_L, the inputs of each layer
-    for W, b in zip(weights[:-1], biases[:-1]):
-        z = hidden[-1] @ W
-        z += b                                           # z_l = h_l W_l + b_l
-        hidden.append(np.maximum(z, 0, out=z))           # h_{l+1} = relu(z_l), in place
-    out = hidden[-1] @ weights[-1]
-    out += biases[-1]                                    # z_L = h_L W_L + b_L
-
-    def vjp(g):
-        grads = [None] * len(params)
-        for l in reversed(range(len(weights))):
-            W, h = params[2 * l], hidden[l]
-            if W.requires_grad:
-                grads[2 * l] = h.T @ g                   # dL/dW_l = h_l^T dL/dz_l
-            if params[2 * l + 1].requires_grad:
-                grads[2 * l + 1] = g.sum(axis=0)         # dL/db_l = sum over the batch
-            if l == 0 and not x.requires_grad:
-                break
-            # dL/dh_l = dL/dz_l W_l^T; an inner size of 1 (a critic's Q) is an outer product,
-            # which a broadcast multiply does exactly, 4x faster than the matrix product
-            g = g * W.data.T if g.shape[1] == 1 else g @ W.data.T
-            if l > 0:
-                g = g * (h > 0)                          # dL/dz_{l-1} = dL/dh_l relu'(z_{l-1})
-        return [g if x.requires_grad else None] + grads   # dL/dx, dL/dW_0, dL/db_0, ...
-    return op(out, [x] + list(params), vjp)
-
-
 class MLP:
     """Linear layers of `sizes` with `activation` between them and `out_activation` last.
 
@@ -99,12 +65,12 @@ class MLP:
         """Forward; several inputs (e.g. obs and action for the critic) are concatenated."""
         x = inputs[0] if len(inputs) == 1 else concat(inputs, axis=-1)
         x = x if isinstance(x, Tensor) else Tensor(np.asarray(x, dtype=self.layers[0].weight.dtype))
-        if self.fused:
-            self.preactivation = relu_mlp(x, self.parameters())
-        else:
+        if not self.fused:
             for layer in self.layers[:-1]:
                 x = self.activation(layer(x))
             self.preactivation = self.layers[-1](x)
+        else:
+            self.preactivation = relu_mlp(x, self.parameters())
         return self.out_activation(self.preactivation)
 
     def parameters(self):
@@ -139,3 +105,40 @@ def load_named(own, state):
         raise ValueError("state dict does not fit: " + ", ".join(problems))
     for key, tensor in own.items():
         tensor.data[...] = np.asarray(state[key], dtype=tensor.dtype)
+
+
+# ---- the same, fused for speed -----------------------------------------------------
+
+def relu_mlp(x, params):
+    """Fused op: z = h_L W_L + b_L with h_0 = x and h_{l+1} = relu(h_l W_l + b_l), for
+    params [W_0, b_0, W_1, b_1, ...]; the last layer has no activation (the pre-activation).
+
+    Each line does what the composed network's node does (the same numpy call on the same
+    operands), so both give the same bits; what is saved is the graph's nodes and arrays.
+    """
+    weights, biases = [p.data for p in params[0::2]], [p.data for p in params[1::2]]
+    hidden = [x.data]                                    # h_0 .. h_L, the inputs of each layer
+    for W, b in zip(weights[:-1], biases[:-1]):
+        z = hidden[-1] @ W
+        z += b                                           # z_l = h_l W_l + b_l
+        hidden.append(np.maximum(z, 0, out=z))           # h_{l+1} = relu(z_l), in place
+    out = hidden[-1] @ weights[-1]
+    out += biases[-1]                                    # z_L = h_L W_L + b_L
+
+    def vjp(g):
+        grads = [None] * len(params)
+        for l in reversed(range(len(weights))):
+            W, h = params[2 * l], hidden[l]
+            if W.requires_grad:
+                grads[2 * l] = h.T @ g                   # dL/dW_l = h_l^T dL/dz_l
+            if params[2 * l + 1].requires_grad:
+                grads[2 * l + 1] = g.sum(axis=0)         # dL/db_l = sum over the batch
+            if l == 0 and not x.requires_grad:
+                break
+            # dL/dh_l = dL/dz_l W_l^T; an inner size of 1 (a critic's Q) is an outer product,
+            # which a broadcast multiply does exactly, 4x faster than the matrix product
+            g = g * W.data.T if g.shape[1] == 1 else g @ W.data.T
+            if l > 0:
+                g = g * (h > 0)                          # dL/dz_{l-1} = dL/dh_l relu'(z_{l-1})
+        return [g if x.requires_grad else None] + grads   # dL/dx, dL/dW_0, dL/db_0, ...
+    return op(out, [x] + list(params), vjp)

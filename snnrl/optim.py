@@ -1,12 +1,30 @@
 """Adam (Kingma & Ba 2015, Algorithm 1) with bias correction, in place on the parameters.
 
-The parameters live in one flat buffer (`flatten`: each tensor's .data becomes a view into
-it), so one step is one set of numpy calls for all of them rather than one per tensor: a
-critic has 6 tensors, and a step's ~12 calls per tensor cost as much as their arithmetic.
+`adam_step()` is Algorithm 1 for one tensor, one line per formula: the reference. The same,
+fused for speed: `Adam` keeps the parameters in one flat buffer (`flatten`: each tensor's
+.data becomes a view into it), so one step is one set of numpy calls for all of them rather
+than one per tensor (a critic has 6 tensors, and a step's ~12 calls per tensor cost as much
+as their arithmetic), written with out= into scratch arrays; the tests check it against
+adam_step(), bit for bit.
 """
 
 import numpy as np
 
+
+def adam_step(param, grad, m, v, t, lr=1e-3, betas=(0.9, 0.999), eps=1e-8):
+    """Step t (from 1) of Algorithm 1 on one tensor: updates the arrays `param`, `m` and
+    `v` in place, from the gradient `grad`."""
+    b1, b2 = betas
+    m *= b1
+    m += grad * (1 - b1)                                    # m_t = b1 m_{t-1} + (1 - b1) g_t
+    v *= b2
+    v += grad * (1 - b2) * grad                             # v_t = b2 v_{t-1} + (1 - b2) g_t^2
+    m_hat = m / (1.0 - b1 ** t)                             # m^_t = m_t / (1 - b1^t)
+    v_hat = v / (1.0 - b2 ** t)                             # v^_t = v_t / (1 - b2^t)
+    param -= m_hat * lr / (np.sqrt(v_hat) + eps)            # theta_t = theta_{t-1} - lr m^_t / (sqrt(v^_t) + eps)
+
+
+# ---- the same, fused for speed: one flat buffer ------------------------------------------
 
 def flatten(params):
     """One contiguous buffer holding the values of `params`; each tensor's .data becomes a

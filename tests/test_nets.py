@@ -4,7 +4,7 @@ from gradcheck import check_grad
 
 from snnrl.autograd import Tensor
 from snnrl.nets import MLP, Linear, relu_mlp
-from snnrl.optim import Adam
+from snnrl.optim import Adam, adam_step
 
 
 def test_linear_shapes_and_pytorch_init():
@@ -129,18 +129,23 @@ def test_adam_keeps_float32():
     assert p.data.dtype == np.float32
 
 
-def reference_adam(params, grads, steps, lr=1e-3, b1=0.9, b2=0.999, eps=1e-8):
-    """Algorithm 1 tensor by tensor, the operations in optim.Adam's order (float32)."""
+def reference_adam(params, grads, steps, lr=1e-3):
+    """Algorithm 1 tensor by tensor (optim.adam_step, the per-tensor formula)."""
     params = [p.copy() for p in params]
     m, v = [np.zeros_like(p) for p in params], [np.zeros_like(p) for p in params]
     for t in range(1, steps + 1):
         for p, g, mi, vi in zip(params, grads[t - 1], m, v):
-            mi *= b1
-            mi += g * (1 - b1)
-            vi *= b2
-            vi += g * (1 - b2) * g
-            p -= (mi / (1.0 - b1 ** t)) * lr / (np.sqrt(vi / (1.0 - b2 ** t)) + eps)
+            adam_step(p, g, mi, vi, t, lr)
     return params
+
+
+def test_the_per_tensor_formula_by_hand():
+    p, m, v = np.array([1.0, -2.0]), np.zeros(2), np.zeros(2)
+    g = np.array([0.5, -4.0])
+    adam_step(p, g, m, v, 1, lr=0.1)
+    np.testing.assert_allclose(m, 0.1 * g)
+    np.testing.assert_allclose(v, 0.001 * g * g)
+    np.testing.assert_allclose(p, [1.0, -2.0] - 0.1 * (0.1 * g / 0.1) / (np.sqrt(0.001 * g * g / 0.001) + 1e-8))
 
 
 def test_adam_over_one_flat_buffer_is_bit_for_bit_the_per_tensor_formula():
