@@ -5,7 +5,9 @@ per action at batch 1, for both agents (reach, default sizes, one BLAS thread).
 
 Each revision's snnrl/ is exported (git archive; WORK: the working tree) and runs in a
 fresh process per round, A then B, then B then A, ...: load that comes and goes hits
-both alike. Prints the min and the median over the rounds, and B / A.
+both alike. Prints the min and the median over the rounds, and B / A, of the wall time and
+of the process's CPU time (time.process_time: on a machine shared with other work, the
+time the process was not on a core drops out of it, though not the caches it shares).
 """
 
 import argparse
@@ -46,15 +48,17 @@ def child(updates, actions):
         batches = [agent.buffer.sample(128, rng) for _ in range(updates + 4)]
         for b in batches[:4]:
             agent.update(*b)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         for b in batches[4:]:
             agent.update(*b)
         out[f"{kind} update"] = (time.perf_counter() - start) / updates * 1e3
+        out[f"{kind} update cpu"] = (time.process_time() - cpu) / updates * 1e3
         agent.steps = agent.config.warmup_steps   # past warm-up: the actor acts
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         for o in observations[:actions]:
             agent.act(o, explore=True)
         out[f"{kind} act"] = (time.perf_counter() - start) / actions * 1e3
+        out[f"{kind} act cpu"] = (time.process_time() - cpu) / actions * 1e3
     print(json.dumps(out))
 
 
@@ -92,10 +96,10 @@ def main():
                 runs[rev].append(json.loads(out.splitlines()[-1]))
     print(f"load average {os.getloadavg()[0]:.2f}; {args.rounds} rounds, ms: min / median")
     a, b = args.revs
-    print(f"{'':<15} {a:>17} {b:>17} {'B/A (min)':>10}")
-    for m in MEASURES:
+    print(f"{'':<19} {a:>17} {b:>17} {'B/A (min)':>10}")
+    for m in [m + clock for clock in ("", " cpu") for m in MEASURES]:
         va, vb = ([run[m] for run in runs[rev]] for rev in (a, b))
-        print(f"{m:<15} {min(va):8.3f} {statistics.median(va):8.3f} "
+        print(f"{m:<19} {min(va):8.3f} {statistics.median(va):8.3f} "
               f"{min(vb):8.3f} {statistics.median(vb):8.3f} {min(vb) / min(va):10.2f}")
 
 
