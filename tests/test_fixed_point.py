@@ -1,0 +1,230 @@
+"""The integer actor (snnrl.fixed_point): each operation's rounding by hand, and on weights
+that sit on the quantisation grid, the integer actor IS the float actor, spike for spike."""
+
+import numpy as np
+import pytest
+
+from snnrl import fixed_point as fx
+from snnrl.configs import EVAL_CONFIGS
+from snnrl.experiments import DDPGConfig, Protocol, SpikeTally, evaluate, load_actor, summarise, train
+from snnrl.lif import ENCODINGS, V_TH, SpikingActor, lif_forward
+
+
+# ---- each operation, by hand --------------------------------------------------------------
+
+def test_the_decays_are_twelve_bit_fractions():
+    assert (fx.DU, fx.DV, fx.DECAY_ONE) == (2048, 1024, 4096)    # 0.5 and 0.75
+    with pytest.raises(ValueError, match="not"):
+        fx.decay_constant(0.3)
+
+
+def test_a_decay_rounds_toward_zero():
+    """c (4096 - 2048) / 4096 and v (4096 - 1024) / 4096 of odd currents, by hand."""
+    assert fx.decay(np.array([3, -3, 1, -1, 4, -4]), fx.DU).tolist() == [1, -1, 0, 0, 2, -2]
+    assert fx.decay(np.array([5, -5, 4, -4, 1, -1]), fx.DV).tolist() == [3, -3, 3, -3, 0, 0]  # 3.75, 3, 0.75
+    assert (-3 * 2048) >> 12 == -2          # an arithmetic shift floors: not what the chip does
+
+
+def test_a_weight_rounds_to_the_nearest_level_halves_away_from_zero():
+    assert fx.round_half_away([2.5, -2.5, 1.5, -1.5, 1.4999, -0.5, 0.49]).tolist() == [3, -3, 2, -2, 1, -1, 0]
+
+
+def hand_actor(weight, bias, timesteps=5):
+    """A one-layer actor (2 inputs -> len(bias) outputs) with these weights, float64."""
+    a = SpikingActor(1, len(bias), hidden=(), timesteps=timesteps, encoding="deterministic",
+                     decoding="rate", dtype=np.float64)
+    a.load_state_dict({"layers.0.weight": np.array(weight), "layers.0.bias": np.array(bias)})
+    return a
+
+
+def test_quantising_a_layer_by_hand():
+    """4 bits (levels -7..7); max |W| = 0.7: "pow2" s = 2^ceil(log2(0.7 / 7)) = 1/8, "max" s = 0.1."""
+    W = [[0.7, -0.3125, 0.1875], [0.05, 0.0625, -0.0625]]
+    a = hand_actor(W, [0.25, -0.3, 1.0])
+    (layer,) = fx.quantise(a, 4).layers                      # pow2, F = 6
+    assert layer.scale == 0.125
+    assert layer.weight.tolist() == [[6, -3, 2], [0, 1, -1]]   # 5.6, -2.5, 1.5, 0.4, 0.5, -0.5
+    assert layer.bias.tolist() == [2, -2, 8]                   # 2, -2.4, 8: beyond 7 levels,
+    assert layer.bias_axons == 2                               # so two always-on axons carry it
+    assert layer.threshold == 256                              # 0.5 * 2^6 / (1/8)
+    (layer,) = fx.quantise(a, 4, scale="max").layers
+    assert layer.scale == pytest.approx(0.1)
+    assert layer.weight.tolist() == [[7, -3, 2], [1, 1, -1]]   # 7, -3.125, 1.875, 0.5, 0.625, -0.625
+    assert layer.threshold == 320                              # floor(0.5 * 64 / 0.1)
+    (layer,) = fx.quantise(a, 4, percentile=50, bias_axons=1).layers   # median |W| 0.125 -> 7 levels
+    assert layer.scale == 2.0 ** -5 and np.abs(layer.weight).max() == 7 and layer.bias.tolist() == [7, -7, 7]
+
+
+def test_the_integer_neuron_by_hand_with_the_threshold_at_equality():
+    """theta = 10, inputs 7, 7, -9, 0, 3 (state units):
+    t1: c = 7,            v = 7                       no spike
+    t2: c = tz(3.5) + 7 = 10,  v = tz(5.25) + 10 = 15 spike
+    t3: c = 5 - 9 = -4,   v = 0 (reset) - 4 = -4
+    t4: c = -2,           v = tz(-3) - 2 = -5
+    t5: c = -1 + 3 = 2,   v = tz(-3.75) + 2 = -1"""
+    spikes, clipped = fx.lif_integer(np.array([7, 7, -9, 0, 3]).reshape(5, 1, 1), 10)
+    assert spikes.ravel().tolist() == [0, 1, 0, 0, 0] and clipped == 0
+    at, above = (fx.lif_integer(np.full((1, 1, 1), i), 10)[0].item() for i in (10, 11))
+    assert (at, above) == (0, 1)                               # v > theta: strict, as ours
+
+
+def test_the_states_wrap_and_saturate_at_24_bits():
+    top = 2 ** 23
+    assert fx.wrap(np.array([top - 1, top, -top, -top - 1])).tolist() == [top - 1, -top, -top, top - 1]
+    assert fx.saturate(np.array([top, -top, 5])).tolist() == [top - 1, -(top - 1), 5]
+    spikes, clipped = fx.lif_integer(np.full((3, 1, 1), -(2 ** 22) - 5), 10)
+    assert clipped > 0 and spikes.sum() == 0
+
+
+# ---- on the grid: the integer actor is the float actor ------------------------------------
+
+def on_grid_actor(rng, decoding, dtype=np.float64):
+    """A random actor whose weights and biases are integers k times 2^-e (|k| <= 127 for
+    weights, wider for biases): already on the 8-bit "pow2" grid, so nothing rounds. T <= 5:
+    the exact fraction bits 2 (T - 1) must leave the 24-bit states room for the sums."""
+    hidden = tuple(int(h) for h in rng.integers(4, 65, size=int(rng.integers(1, 3))))
+    a = SpikingActor(int(rng.integers(2, 8)), int(rng.integers(1, 3)), hidden, int(rng.integers(2, 6)),
+                     str(rng.choice(ENCODINGS)), rng=rng, decoding=decoding,
+                     population=int(rng.integers(2, 6)), dtype=dtype)
+    for layer in a.layers:
+        e = int(rng.integers(6, 10))
+        layer.weight.data[...] = rng.integers(-127, 128, layer.weight.shape) * 2.0 ** -e
+        layer.weight.data.flat[0] = 127 * 2.0 ** -e           # the max sets s = 2^-e
+        layer.bias.data[...] = rng.integers(-300, 301, layer.bias.shape) * 2.0 ** -e
+    return a
+
+
+def ties(actor):
+    """Voltages of the last call exactly at V_th (recomputed from last_spikes)."""
+    return sum(int(np.sum(lif_forward(x @ l.weight.data + l.bias.data)[0] == V_TH))
+               for l, x in zip(actor.layers, actor.last_spikes))
+
+
+def same_spikes(a, b):
+    return all(np.array_equal(x, y) for x, y in zip(a.last_spikes, b.last_spikes))
+
+
+@pytest.mark.parametrize("decoding", ["rate", "population"])
+def test_on_the_grid_the_integer_actor_fires_as_the_float_actor(decoding):
+    rng = np.random.default_rng(["rate", "population"].index(decoding))
+    fired = tied = 0
+    for _ in range(20):
+        a = on_grid_actor(rng, decoding)
+        q = fx.quantise(a, 8, frac_bits=fx.exact_frac_bits(a.timesteps))
+        assert [l.scale for l in q.layers] == [2.0 ** -round(-np.log2(np.abs(l.weight.data).max() / 127))
+                                               for l in a.layers]
+        spikes = a.encode(rng.uniform(-1, 1, (64, a.obs_dim)))
+        ours, theirs = a.run(spikes).data, q.run(spikes).data
+        assert q.saturations == 0
+        assert same_spikes(a, q) and ours.tobytes() == theirs.tobytes()    # the decoders are the same
+        fired += sum(int(s.sum()) for s in q.last_spikes[1:])
+        tied += ties(a)
+        assert fx.spike_mismatch(a, q, rng.uniform(-1, 1, (16, a.obs_dim)))["overall"] == 0.0
+    assert fired > 5_000 and tied > 50                       # they fired, and v = V_th exactly
+
+
+def test_below_the_exact_fraction_bits_the_chip_rounds_and_spikes_differ():
+    rng = np.random.default_rng(7)
+    differ = 0
+    for _ in range(10):
+        a = on_grid_actor(rng, "rate")
+        obs = rng.uniform(-1, 1, (64, a.obs_dim))
+        differ += fx.spike_mismatch(a, fx.quantise(a, 8, frac_bits=0), obs)["overall"] > 0
+    assert differ > 0
+
+
+def test_the_dequantised_actor_holds_the_grid_values():
+    a = on_grid_actor(np.random.default_rng(3), "population", dtype=np.float32)
+    twin = fx.quantise(a, 8).dequantised()
+    for k, t in a.state_dict().items():
+        assert twin.state_dict()[k].data.tobytes() == t.data.tobytes(), k
+
+
+def test_mismatch_counts_decisions_of_the_hidden_and_output_layers():
+    x = np.zeros((2, 1, 3))
+    ours = [x, np.array([[[1, 0, 0]], [[0, 0, 0]]]), np.array([[[1]], [[1]]])]
+    theirs = [x + 1, np.array([[[1, 1, 0]], [[0, 0, 1]]]), np.array([[[1]], [[0]]])]  # the input is not compared
+    tally = fx.MismatchTally()
+    tally.add(ours, theirs)
+    tally.add(ours, ours)
+    s = tally.summary()
+    assert s["per_layer"] == [2 / 12, 1 / 4] and s["overall"] == 3 / 16 and s["per_float_spike"] == 3 / 6
+
+
+def test_refusals():
+    a = hand_actor([[0.5], [0.25]], [0.0])
+    for bad in (1, 17, 8.0):
+        with pytest.raises(ValueError, match="bits"):
+            fx.quantise(a, bad)
+    with pytest.raises(ValueError, match="scale"):
+        fx.quantise(a, 8, scale="log")
+    with pytest.raises(ValueError, match="percentile"):
+        fx.quantise(a, 8, percentile=0)
+    with pytest.raises(TypeError, match="SpikingActor"):
+        fx.quantise(object(), 8)
+    with pytest.raises(ValueError, match="spikes must have shape"):
+        fx.quantise(a, 8).run(np.zeros((4, 1, 2)))
+
+
+# ---- trained actors -----------------------------------------------------------------------
+
+def tiny_protocol(decoding):
+    ddpg = DDPGConfig(critic_hidden=(16, 16), batch_size=16, warmup_steps=40)
+    return Protocol(episodes_per_env=2, actor_hidden=(16, 16), select_every=1, select_trials=1,
+                    decoding=decoding, ddpg=ddpg)
+
+
+@pytest.fixture(scope="module", params=["population", "rate"])
+def trained(request):
+    """A reach hybrid agent after a few episodes (tiny networks), best-check actor."""
+    protocol = tiny_protocol(request.param)
+    result = train("reach", "hybrid", 0, protocol)
+    return load_actor("reach", "hybrid", result["best_actor"], protocol, np.random.default_rng(0))
+
+
+def visited(actor, steps=40):
+    """Observations the actor meets on two evaluation configurations."""
+    seen = []
+
+    class Recorder:
+        def __call__(self, obs):
+            seen.append(np.array(obs))
+            return actor(obs)
+    evaluate("reach", Recorder(), trials=2, configs=EVAL_CONFIGS["reach"][:2])
+    return np.concatenate(seen)[:steps * 4]
+
+
+def test_a_trained_actor_snapped_to_the_grid_fires_as_its_integer_actor(trained):
+    for bits in (8, 6, 4):
+        q = fx.quantise(trained, bits, frac_bits=fx.exact_frac_bits(trained.timesteps))
+        snapped = q.dequantised()
+        obs = visited(snapped)
+        spikes = snapped.encode(obs)
+        assert snapped.run(spikes).data.tobytes() == q.run(spikes).data.tobytes()
+        assert same_spikes(snapped, q) and sum(int(s.sum()) for s in q.last_spikes[1:]) > 0
+
+
+def test_the_integer_actor_plugs_into_evaluate_and_the_tally(trained):
+    q = fx.quantise(trained, 8, compare=True)
+    tally = SpikeTally()
+    results = evaluate("reach", q, trials=2, configs=EVAL_CONFIGS["reach"][:2], tally=tally)
+    assert 0.0 <= summarise(results)["success_mean"] <= 1.0
+    per_action = tally.per_action()
+    assert [len(c) for c in per_action] == list(q.layer_sizes) and tally.actions > 0
+    m = q.mismatch.summary()
+    assert len(m["per_layer"]) == len(q.layers) and 0.0 <= m["overall"] < 0.5
+    assert q.saturations == 0 and q.bias_sops() == q.timesteps * sum(
+        l.bias_axons * len(l.bias) for l in q.layers)
+
+
+def test_finetune_steps_the_float_weights_through_the_grid(trained):
+    """Two rounds of the remedy: a new float actor (the original untouched), its weights
+    still off the grid (the rounding is passed straight through, not applied)."""
+    before = {k: t.data.copy() for k, t in trained.state_dict().items()}
+    tuned = fx.finetune(trained, "reach", 4, rounds=2, trials=1, steps=3, batch=32, rng=0)
+    assert all(np.array_equal(t.data, before[k]) for k, t in trained.state_dict().items())
+    moved = [k for k, t in tuned.state_dict().items() if not np.array_equal(t.data, before[k])]
+    assert "layers.0.weight" in moved
+    snapped = fx.snap(tuned, 4)[0][0]
+    assert not np.array_equal(tuned.layers[0].weight.data, snapped)
+    assert isinstance(fx.quantise(tuned, 4), fx.IntegerActor)
