@@ -35,6 +35,7 @@ import numpy as np
 
 from snnrl.experiments import actor_from_checkpoint
 from snnrl.files import UnreadableFile, write_atomic
+from snnrl.fixed_point import IntegerActor, exact_frac_bits, quantise
 from snnrl.lif import CURRENT_DECAY, DECODINGS, ENCODINGS, V_TH, VOLTAGE_DECAY, SpikingActor
 
 DT = 1e-4              # the Euler step: snnTorch's import_from_nir fixes it (Norse takes dt=)
@@ -63,15 +64,16 @@ def missing_nir():
 
 # ---- SpikingActor -> NIR -----------------------------------------------------------------
 
-def cuba_lif(nir, n, dt=DT):
-    """Our LIF (snnrl.lif) as n CubaLIF neurons under forward Euler with step dt (SPEC §12)."""
+def cuba_lif(nir, n, dt=DT, v_threshold=V_TH):
+    """Our LIF (snnrl.lif) as n CubaLIF neurons under forward Euler with step dt (SPEC §12);
+    `v_threshold` other than V_TH for a quantised layer (in its weights' units)."""
     tau_syn = dt / (1 - CURRENT_DECAY)              # 1 - dt / tau_syn = CURRENT_DECAY
     tau_mem = dt / (1 - VOLTAGE_DECAY)              # 1 - dt / tau_mem = VOLTAGE_DECAY
     full = lambda value: np.full(n, value, dtype=np.float64)
     return nir.CubaLIF(tau_syn=full(tau_syn), tau_mem=full(tau_mem),
                        w_in=full(tau_syn / dt),     # (dt / tau_syn) w_in = 1: I_t enters whole
                        r=full(tau_mem / dt),        # (dt / tau_mem) r = 1:   c_t enters whole
-                       v_leak=full(0.0), v_threshold=full(V_TH), v_reset=full(0.0))
+                       v_leak=full(0.0), v_threshold=full(v_threshold), v_reset=full(0.0))
 
 
 def outside_graph(actor, readout):
@@ -89,9 +91,25 @@ def outside_graph(actor, readout):
                       "the spike counts of the a-th group of `population` outputs"
                       + (" = tanh(sum over the T steps of node 'readout''s output)" if readout else ""))
     # exact here; the readout node's w / T, b / T are rounded
-    meta["decoder_weight"] = actor.decoder_weight.data.copy()
-    meta["decoder_bias"] = actor.decoder_bias.data.copy()
+    meta["decoder_weight"], meta["decoder_bias"] = decoder_arrays(actor)
     return meta
+
+
+def integer_metadata(actor):
+    """What a quantised graph adds to the metadata: the integers' meaning per layer."""
+    return {"bits": actor.bits, "scale_rule": actor.scale, "frac_bits": actor.frac_bits,
+            "scale": np.array([layer.scale for layer in actor.layers]),
+            "threshold_state": np.array([layer.threshold for layer in actor.layers]),
+            "bias_axons": np.array([layer.bias_axons for layer in actor.layers]),
+            "units": "each fc's weight and bias are integers, in units of the layer's scale; its "
+                     "lif's v_threshold is threshold_state / 2^frac_bits in the same units "
+                     "(snnrl.fixed_point: states carry frac_bits bits below a weight unit)"}
+
+
+def decoder_arrays(actor):
+    """PopSAN's decoder (w [act_dim, P], b [act_dim]) of a SpikingActor or an IntegerActor."""
+    w, b = actor.decoder_weight, actor.decoder_bias
+    return np.array(getattr(w, "data", w)), np.array(getattr(b, "data", b))
 
 
 def block_diagonal(w):
@@ -104,32 +122,44 @@ def block_diagonal(w):
 def readout_affine(nir, actor):
     """PopSAN's readout as an Affine per step: block-diagonal w / T and b / T."""
     T = actor.timesteps
-    return nir.Affine(weight=block_diagonal(actor.decoder_weight.data) / T, bias=actor.decoder_bias.data / T)
+    w, b = decoder_arrays(actor)
+    return nir.Affine(weight=block_diagonal(w) / T, bias=b / T)
 
 
-def to_nir(actor, readout=False):
+def to_nir(actor, readout=False, bits=None, scale="pow2"):
     """A SpikingActor as a nir.NIRGraph: Input -> (fc_i: Affine -> lif_i: CubaLIF) per layer
     [-> readout: Affine] -> Output. `readout` (population decoding only) appends PopSAN's
-    readout: the action is tanh of its output summed over the T steps."""
+    readout: the action is tanh of its output summed over the T steps. `bits` exports the
+    actor at that precision (fixed_point.quantise with `scale` and F = 2 (T - 1)), as does
+    an IntegerActor given instead of the SpikingActor (with its own F)."""
     nir = load_nir()
-    if not isinstance(actor, SpikingActor):
+    if bits is not None and isinstance(actor, SpikingActor):
+        actor = quantise(actor, bits, scale, frac_bits=exact_frac_bits(actor.timesteps))
+    if not isinstance(actor, (SpikingActor, IntegerActor)):
         raise TypeError(f"to_nir exports a SpikingActor, got {type(actor).__name__} "
                         "(a deep actor has no spiking network to export)")
+    integer = isinstance(actor, IntegerActor)
     if readout and actor.decoding != "population":
         raise ValueError("readout=True needs an actor with population decoding (rate decoding "
                          "has no readout: action = 2 count / T - 1)")
     nodes = {"input": nir.Input(input_type=np.array([2 * actor.obs_dim]))}
     for i, layer in enumerate(actor.layers):
-        nodes[f"fc{i}"] = nir.Affine(weight=np.ascontiguousarray(layer.weight.data.T),  # (out, in)
-                                     bias=layer.bias.data.copy())
-        nodes[f"lif{i}"] = cuba_lif(nir, layer.bias.data.shape[0])
+        if integer:   # integers as floats, in units of the layer's scale (module docstring)
+            weight, bias = layer.weight.T.astype(np.float64), layer.bias.astype(np.float64)
+            threshold = layer.threshold / 2.0 ** actor.frac_bits
+        else:
+            weight, bias, threshold = layer.weight.data.T, layer.bias.data.copy(), V_TH
+        nodes[f"fc{i}"] = nir.Affine(weight=np.ascontiguousarray(weight), bias=bias)   # (out, in)
+        nodes[f"lif{i}"] = cuba_lif(nir, bias.shape[0], v_threshold=threshold)
     if readout:
         nodes["readout"] = readout_affine(nir, actor)
     last = nodes[list(nodes)[-1]]
     nodes["output"] = nir.Output(output_type=last.output_type["output"])
     names = list(nodes)
-    return nir.NIRGraph(nodes=nodes, edges=list(zip(names[:-1], names[1:])),
-                        metadata=outside_graph(actor, readout))
+    metadata = outside_graph(actor, readout)
+    if integer:
+        metadata.update(integer_metadata(actor))
+    return nir.NIRGraph(nodes=nodes, edges=list(zip(names[:-1], names[1:])), metadata=metadata)
 
 
 # ---- NIR -> SpikingActor: only graphs of our neuron model --------------------------------
@@ -163,8 +193,9 @@ def chain(graph):
     return order
 
 
-def check_lif(name, node, n, dt):
-    """Refuse a CubaLIF that is not our LIF: other decays, gains, leak, reset or threshold."""
+def check_lif(name, node, n, dt, v_threshold=V_TH):
+    """Refuse a CubaLIF that is not our LIF: other decays, gains, leak, reset or threshold
+    (`v_threshold`: V_TH, or a quantised layer's threshold in its weights' units)."""
     fields = {f: np.asarray(getattr(node, f), np.float64)
               for f in ("tau_syn", "tau_mem", "w_in", "r", "v_leak", "v_reset", "v_threshold")}
     for field, value in fields.items():
@@ -182,7 +213,8 @@ def check_lif(name, node, n, dt):
         ("r", fields["r"] * dt / tau_mem, 1.0, "a current gain r dt / tau_mem", "a gain of 1 (r = tau_mem / dt)"),
         ("v_leak", fields["v_leak"], 0.0, None, "v_leak = 0"),
         ("v_reset", fields["v_reset"], 0.0, None, "v_reset = 0"),
-        ("v_threshold", fields["v_threshold"], V_TH, None, f"V_TH = {V_TH}"),
+        ("v_threshold", fields["v_threshold"], v_threshold, None,
+         f"V_TH = {V_TH}" if v_threshold == V_TH else f"the threshold {v_threshold:g} of the first neuron"),
     ]
     for field, gives, ours, what, in_words in rules:
         bad = np.flatnonzero(~(np.abs(gives - ours) <= TOLERANCE * max(1.0, abs(ours))))
@@ -242,9 +274,29 @@ def decoder_from(graph, readout, n_out, T):
     return w, b
 
 
+def quantised_thresholds(metadata):
+    """Per layer, the threshold of a quantised graph in its weights' units (threshold_state /
+    2^frac_bits), None for a float graph; ValueError if the metadata is incomplete."""
+    if "bits" not in metadata:
+        return None
+    missing = [k for k in ("frac_bits", "threshold_state", "scale") if k not in metadata]
+    if missing:
+        raise ValueError(f"graph metadata: bits = {metadata['bits']} (a quantised graph) without {missing}")
+    return np.asarray(metadata["threshold_state"], np.float64) / 2.0 ** int(metadata["frac_bits"])
+
+
+def layer_threshold(thresholds, layer, name):
+    if layer >= len(thresholds) or not thresholds[layer] > 0:
+        raise ValueError(f"node {name!r}: graph metadata threshold_state has no positive threshold for "
+                         f"layer {layer} (it has {len(thresholds)} entries)")
+    return float(thresholds[layer])
+
+
 def from_nir(graph, rng=None):
     """The SpikingActor of a graph that to_nir() wrote, or one of the same neuron model;
-    ValueError naming the node and the field for anything else."""
+    ValueError naming the node and the field for anything else. A quantised graph (metadata
+    bits) becomes the float actor on its grid: each layer's weights and bias times
+    V_th / its threshold, which keeps the spikes (exact for power-of-two scales)."""
     nir = load_nir()
     if not isinstance(graph, nir.NIRGraph):
         raise ValueError(f"from_nir reads a nir.NIRGraph, got {type(graph).__name__}")
@@ -253,6 +305,7 @@ def from_nir(graph, rng=None):
     n_in = int(np.prod(graph.nodes[order[0]].input_type["input"]))
     if n_in % 2:
         raise ValueError(f"node {order[0]!r}: {n_in} input neurons, snnrl's encoder gives 2 per observation")
+    thresholds = quantised_thresholds(graph.metadata)
     state, layers, readout, n = {}, 0, None, n_in
     body = order[1:-1]
     for i, name in enumerate(body):
@@ -271,7 +324,11 @@ def from_nir(graph, rng=None):
             state[f"layers.{layers}.weight"] = np.asarray(node.weight).T
             state[f"layers.{layers}.bias"] = np.asarray(node.bias)
         else:
-            check_lif(name, node, n, dt)
+            threshold = V_TH if thresholds is None else layer_threshold(thresholds, layers, name)
+            check_lif(name, node, n, dt, threshold)
+            if threshold != V_TH:       # the same spikes with weights, bias and threshold x V_th / threshold
+                for key in (f"layers.{layers}.weight", f"layers.{layers}.bias"):
+                    state[key] = state[key] * (V_TH / threshold)
             layers += 1
     if layers < 2:
         raise ValueError(f"nodes: {layers} Affine -> CubaLIF layers, snnrl's actor has at least 2 "
@@ -280,7 +337,7 @@ def from_nir(graph, rng=None):
         raise ValueError(f"node {body[2 * layers - 1]!r}: {n} output neurons, not a multiple of the "
                          f"metadata's population = {population}")
     dtype = np.asarray(state["layers.0.weight"]).dtype
-    dtype = dtype if dtype in (np.float32, np.float64) else np.float32
+    dtype = dtype if dtype in (np.float32, np.float64) and thresholds is None else np.float32
     hidden = tuple(np.shape(state[f"layers.{i}.bias"])[0] for i in range(layers - 1))
     actor = SpikingActor(n_in // 2, n // population, hidden, T, encoding, np.random.default_rng(rng),
                          decoding, population, dtype=dtype)
@@ -322,13 +379,13 @@ def read(path):
 
 # ---- checkpoints -------------------------------------------------------------------------
 
-def checkpoint_graph(path, which="best", readout=False):
+def checkpoint_graph(path, which="best", readout=False, bits=None):
     """(graph, header) of a training checkpoint's spiking actor; graph None for a deep one.
-    `readout` applies to population decoding (rate decoding has none)."""
+    `readout` applies to population decoding (rate decoding has none); `bits` quantises."""
     actor, header = actor_from_checkpoint(path, which)
     if not isinstance(actor, SpikingActor):
         return None, header
-    return to_nir(actor, readout and actor.decoding == "population"), header
+    return to_nir(actor, readout and actor.decoding == "population", bits), header
 
 
 def export_checkpoints(checkpoint_paths, out_dir, readout=True):
@@ -366,6 +423,8 @@ def main(argv=None):
                         help="the best check's weights (default) or the final ones")
     parser.add_argument("--readout", action="store_true",
                         help="append PopSAN's readout as a final Affine (population decoding; rate has none)")
+    parser.add_argument("--bits", type=int, choices=range(2, 17), metavar="B",
+                        help="export at B-bit integer weights (snnrl.fixed_point; 2-16), e.g. 8 as Loihi")
     args = parser.parse_args(argv)
     hint = missing_nir()
     if hint:
@@ -374,7 +433,7 @@ def main(argv=None):
     if not os.path.isdir(folder):
         parser.error(f"the folder of {args.out} does not exist")
     try:
-        graph, header = checkpoint_graph(args.checkpoint, args.which, args.readout)
+        graph, header = checkpoint_graph(args.checkpoint, args.which, args.readout, args.bits)
     except ValueError as err:          # UnreadableFile among them
         parser.error(str(err))
     if graph is None:
@@ -384,7 +443,8 @@ def main(argv=None):
     meta = header["meta"]
     print(f"wrote {args.out}: {meta['task']} {meta['agent']} seed {meta['seed']}, {args.which} weights, "
           f"T = {graph.metadata['timesteps']}, {graph.metadata['encoding']} input, "
-          f"{graph.metadata['decoding']} decoding: {describe(graph)}")
+          f"{graph.metadata['decoding']} decoding"
+          + (f", {args.bits}-bit integer weights" if args.bits else "") + f": {describe(graph)}")
     return 0
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from snnrl import fixed_point as fx
 from snnrl import neuromorphic as nm
 from snnrl.experiments import DDPGConfig, Protocol, train
 from snnrl.files import UnreadableFile
@@ -232,6 +233,53 @@ def test_other_things_are_refused(nir):
         nm.to_nir(object())
 
 
+# ---- at a chip's precision (snnrl.fixed_point) --------------------------------------------
+
+def test_a_quantised_graph_holds_integers_its_scales_and_thresholds(nir, tmp_path):
+    a = actor("population", hidden=(12, 8))
+    q = fx.quantise(a, 8, frac_bits=fx.exact_frac_bits(a.timesteps))
+    g = nm.read(nm.write(nm.to_nir(a, readout=True, bits=8), tmp_path / "q.nir"))
+    m = g.metadata
+    assert (int(m["bits"]), int(m["frac_bits"]), m["scale_rule"]) == (8, 8, "pow2")
+    for i, layer in enumerate(q.layers):
+        fc, lif = g.nodes[f"fc{i}"], g.nodes[f"lif{i}"]
+        assert np.array_equal(fc.weight, layer.weight.T) and np.array_equal(fc.bias, layer.bias)
+        assert np.all(fc.weight == np.round(fc.weight)) and 63 < np.abs(fc.weight).max() <= 127   # pow2: m / s in (qmax / 2, qmax]
+        assert np.all(lif.v_threshold == layer.threshold / 2 ** 8) and np.all(lif.v_threshold == V_TH / layer.scale)
+        assert (m["scale"][i], m["threshold_state"][i], m["bias_axons"][i]) == \
+            (layer.scale, layer.threshold, layer.bias_axons)
+    back = nm.from_nir(g)                           # the float actor on the grid
+    assert same_actor(back, q.dequantised())
+    spikes = a.encode(np.random.default_rng(2).uniform(-1, 1, (64, 3)))
+    assert back.run(spikes).data.tobytes() == q.run(spikes).data.tobytes()
+    assert all(np.array_equal(x, y) for x, y in zip(back.last_spikes, q.last_spikes))
+
+
+def test_an_integer_actor_exports_with_its_own_threshold(nir):
+    q = fx.quantise(actor("rate"), 6, scale="max")         # F = 6, a floored threshold
+    g = nm.to_nir(q)
+    for i, layer in enumerate(q.layers):
+        assert np.all(g.nodes[f"lif{i}"].v_threshold == layer.threshold / 64)
+    assert int(g.metadata["frac_bits"]) == 6 and g.metadata["scale_rule"] == "max"
+    a = nm.from_nir(g)
+    spikes = q.encode(np.random.default_rng(3).uniform(-1, 1, (64, 3)))
+    q.run(spikes)
+    a.run(spikes)
+    # the threshold is V_th after the rescale, the weights w V_th / threshold
+    assert all(np.array_equal(x, y) for x, y in zip(a.last_spikes, q.last_spikes))
+
+
+def test_a_quantised_graph_without_its_integers_meaning_is_refused(nir):
+    g = nm.to_nir(actor("rate"), bits=8)
+    del g.metadata["threshold_state"]
+    with pytest.raises(ValueError, match=r"bits = 8 \(a quantised graph\) without \['threshold_state'\]"):
+        nm.from_nir(g)
+    g = nm.to_nir(actor("rate"), bits=8)
+    g.metadata["threshold_state"] = g.metadata["threshold_state"] * 2
+    with pytest.raises(ValueError, match="'lif0'.*v_threshold"):
+        nm.from_nir(g)
+
+
 # ---- files -------------------------------------------------------------------------------
 
 def test_write_is_atomic(nir, tmp_path, monkeypatch):
@@ -349,11 +397,12 @@ def test_export_checkpoints_writes_every_hybrid_best_checkpoint(nir, checkpoints
 
 # ---- the oracles: snnTorch and Norse -----------------------------------------------------
 
-def random_actor(rng, decoding, dyadic=False):
+def random_actor(rng, decoding, dyadic=False, max_timesteps=10):
     """An actor of random sizes, T, encoding and weights (a gain livens the deep layers);
     `dyadic`: weights and biases on the grid k/8, where voltages land exactly on V_th."""
     hidden = tuple(int(h) for h in rng.integers(8, 129, size=int(rng.integers(1, 4))))
-    a = SpikingActor(int(rng.integers(2, 10)), int(rng.integers(1, 4)), hidden, int(rng.integers(3, 11)),
+    a = SpikingActor(int(rng.integers(2, 10)), int(rng.integers(1, 4)), hidden,
+                     min(int(rng.integers(3, 11)), max_timesteps),
                      str(rng.choice(ENCODINGS)), rng=rng, decoding=decoding,
                      population=int(rng.integers(2, 11)))
     gain = rng.uniform(1, 3)
@@ -428,4 +477,40 @@ def test_a_trained_checkpoint_exported_by_the_command_line_runs_the_same_in_both
     ours = a.run(spikes).data
     for layers, outputs in (oracles.run_snntorch(graph, spikes), oracles.run_norse(graph, spikes, nm.DT)):
         assert oracles.mismatches(layers, a) == [0] * len(a.layers)
+        assert np.abs(oracles.readout_actions(outputs) - ours).max() <= 1e-6
+
+
+@pytest.mark.parametrize("decoding", ["rate", "population"])
+def test_snntorch_and_norse_step_spike_for_spike_with_the_integer_actor(oracles, tmp_path, decoding):
+    """Random actors at 8, 6 and 4 bits, exported by to_nir(IntegerActor): integer weights,
+    thresholds in their units; the integer actor with F = 2 (T - 1), where no decay rounds."""
+    rng = np.random.default_rng([2, int(decoding == "rate")])
+    total = {"snntorch": 0, "norse": 0}
+    spikes = 0
+    for k in range(12):
+        a = random_actor(rng, decoding, max_timesteps=5)
+        q = fx.quantise(a, (8, 6, 4)[k % 3], frac_bits=fx.exact_frac_bits(a.timesteps))
+        found, fired, error = compare(oracles, q, 64, rng, tmp_path)
+        assert q.saturations == 0 and error <= 1e-6
+        for name in total:
+            total[name] += found[name]
+        spikes += fired
+    assert total == {"snntorch": 0, "norse": 0}
+    assert spikes > 5_000
+
+
+def test_a_checkpoint_exported_at_8_bits_runs_as_the_integer_actor_in_both(oracles, checkpoints, tmp_path):
+    from snnrl.experiments import actor_from_checkpoint
+    out = tmp_path / "reach-hybrid-seed0-8bit.nir"
+    done = subprocess.run([sys.executable, "-m", "snnrl.neuromorphic", str(checkpoints["hybrid"]), str(out),
+                           "--readout", "--bits", "8"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "8-bit integer weights" in done.stdout
+    a, _ = actor_from_checkpoint(checkpoints["hybrid"], "best", rng=0)
+    q = fx.quantise(a, 8, frac_bits=fx.exact_frac_bits(a.timesteps))
+    graph = nm.read(out)
+    spikes = q.encode(oracles.visited(a, "reach"))
+    ours = q.run(spikes).data
+    for layers, outputs in (oracles.run_snntorch(graph, spikes), oracles.run_norse(graph, spikes, nm.DT)):
+        assert oracles.mismatches(layers, q) == [0] * len(q.layers)
         assert np.abs(oracles.readout_actions(outputs) - ours).max() <= 1e-6
