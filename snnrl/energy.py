@@ -12,6 +12,17 @@ Energy per operation: 45 nm CMOS (Horowitz, ISSCC 2014): 0.9 pJ per 32-bit float
 (an accumulate), 4.6 pJ per 32-bit float multiply-accumulate (3.7 pJ mult + 0.9 pJ add);
 Intel Loihi (Davies et al., IEEE Micro 2018): 23.6 pJ per synaptic spike op, 81 pJ per
 neuron update. The ratio hybrid / DDPG compares both actors on the 45 nm figures.
+
+The 45 nm figures count arithmetic only; Loihi's per-op energy includes its memory and
+routing. `with_sram` adds the weight reads from on-chip SRAM at 45 nm (Horowitz 2014,
+Fig. 1.1.9, per 64-bit access: 8 KB 10 pJ, 32 KB 20 pJ, 1 MB 100 pJ): each synaptic op of
+the spiking actor reads one weight, each MAC of either actor one weight (its population
+readout included); a weight is 32 bits (the 45 nm figures are fp32 arithmetic), so a
+64-bit access delivers two of them, both used: a spike reads its fan-out row, a MAC
+streams a row, so a read costs half an access. The SRAM is the smallest of Horowitz's
+three that holds the actor's weights and biases. Neither figure counts the spiking
+actor's neuron states (read and written at every step), which Loihi's 81 pJ per update
+does. `verdict` says in one sentence which actor spends less under each accounting.
 """
 
 import numpy as np
@@ -20,6 +31,10 @@ E_AC_45NM = 0.9e-12       # J per accumulate (Horowitz 2014, fp32 add)
 E_MAC_45NM = 4.6e-12      # J per multiply-accumulate (Horowitz 2014, fp32 mult + add)
 E_SOP_LOIHI = 23.6e-12    # J per synaptic op (Davies et al. 2018)
 E_NEURON_LOIHI = 81e-12   # J per neuron update (Davies et al. 2018)
+# On-chip SRAM read at 45 nm, J per 64-bit access, by size in bytes (Horowitz 2014, Fig. 1.1.9)
+SRAM_45NM = ((8 * 1024, 10e-12), (32 * 1024, 20e-12), (1024 * 1024, 100e-12))
+ACCESS_BITS = 64          # Horowitz's figures are per 64-bit access
+WEIGHT_BITS_45NM = 32     # fp32 weights, as the 45 nm arithmetic figures are fp32
 
 
 def spiking_energy(layer_sizes, timesteps, spike_counts, readout_macs=0):
@@ -56,3 +71,89 @@ def energy_table(hybrid, ddpg):
     """Both actors' figures and the ratio hybrid / DDPG of their 45 nm energy."""
     return {"hybrid": hybrid, "ddpg": ddpg,
             "ratio_45nm": hybrid["energy_45nm_J"] / ddpg["energy_45nm_J"]}
+
+
+# ---- weight reads from SRAM at 45 nm, and the verdict ---------------------------------------
+
+def weight_memory_bytes(layer_sizes, weight_bits=WEIGHT_BITS_45NM, readout_weights=0):
+    """Bytes of an actor's weights and biases (sum in x out + out), plus a readout's weights."""
+    count = sum(a * b + b for a, b in zip(layer_sizes[:-1], layer_sizes[1:])) + readout_weights
+    return count * weight_bits / 8
+
+
+def sram_access_energy(memory_bytes):
+    """(SRAM bytes, J per 64-bit access) of the smallest of Horowitz's SRAMs that holds
+    `memory_bytes`; ValueError beyond the largest (1 MB: off-chip DRAM is another figure)."""
+    for size, energy in SRAM_45NM:
+        if memory_bytes <= size:
+            return size, energy
+    raise ValueError(f"{memory_bytes:.0f} bytes of weights exceed the largest SRAM of the table "
+                     f"({SRAM_45NM[-1][0]} bytes)")
+
+
+def with_sram(figures, layer_sizes, weight_bits=WEIGHT_BITS_45NM):
+    """A copy of spiking_energy()'s or deep_energy()'s figures with the weight reads from
+    SRAM at 45 nm: "weight_reads" (SOPs + readout MACs, or MACs), "sram_bytes" (the SRAM
+    chosen), "weight_memory_bytes", "energy_per_read_J", "energy_sram_J" and
+    "energy_45nm_sram_J" = arithmetic + reads."""
+    spiking = "sops" in figures
+    reads = figures["sops"] + figures["readout_macs"] if spiking else figures["macs"]
+    readout = figures.get("readout_macs", 0) if spiking else 0   # one weight per readout MAC
+    memory = weight_memory_bytes(layer_sizes, weight_bits, readout)
+    size, per_access = sram_access_energy(memory)
+    per_read = per_access * weight_bits / ACCESS_BITS
+    out = dict(figures)
+    out.update({"weight_reads": float(reads), "sram_bytes": size, "weight_memory_bytes": float(memory),
+                "energy_per_read_J": per_read, "energy_sram_J": reads * per_read,
+                "energy_45nm_sram_J": figures["energy_45nm_J"] + reads * per_read})
+    return out
+
+
+def chip_energy(layer_sizes, timesteps, spike_counts, readout_macs=0, bias_sops=0.0):
+    """spiking_energy() of any actor's spike counts (the integer actor's: snnrl.fixed_point),
+    with "bias_sops", the synaptic ops of always-on bias axons (IntegerActor.bias_sops()),
+    and "energy_loihi_bias_axons_J", Loihi's figure with them."""
+    out = spiking_energy(layer_sizes, timesteps, spike_counts, readout_macs)
+    out["bias_sops"] = float(bias_sops)
+    out["energy_loihi_bias_axons_J"] = out["energy_loihi_J"] + bias_sops * E_SOP_LOIHI
+    return out
+
+
+def sram_table(hybrid, ddpg):
+    """The three accountings of with_sram()'s two figures: J per action and ratios hybrid / DDPG
+    (arithmetic at 45 nm; arithmetic and SRAM reads at 45 nm; the spiking actor on Loihi
+    against the deep actor at 45 nm with its reads), and the verdict."""
+    rows = {"arithmetic_45nm": (hybrid["energy_45nm_J"], ddpg["energy_45nm_J"]),
+            "arithmetic_sram_45nm": (hybrid["energy_45nm_sram_J"], ddpg["energy_45nm_sram_J"]),
+            "loihi_vs_45nm_sram": (hybrid["energy_loihi_J"], ddpg["energy_45nm_sram_J"])}
+    table = {name: {"hybrid_J": h, "ddpg_J": d, "ratio": h / d} for name, (h, d) in rows.items()}
+    table["sram_bytes"] = {"hybrid": hybrid["sram_bytes"], "ddpg": ddpg["sram_bytes"]}
+    table["verdict"] = verdict(table)
+    return table
+
+
+def verdict(table):
+    """One sentence: which actor spends less per action under each accounting of sram_table()."""
+    def part(name, words):
+        row = table[name]
+        less = "the spiking actor" if row["hybrid_J"] < row["ddpg_J"] else "the deep actor"
+        if row["hybrid_J"] == row["ddpg_J"]:
+            less = "neither actor"
+        return f"{words} {less} spends less ({nj(row['hybrid_J'])} against {nj(row['ddpg_J'])} nJ)"
+    sizes = table["sram_bytes"]
+    where = (f"an SRAM of {size_text(sizes['hybrid'])}" if sizes["hybrid"] == sizes["ddpg"] else
+             f"SRAM ({size_text(sizes['hybrid'])} spiking, {size_text(sizes['ddpg'])} deep)")
+    return (part("arithmetic_45nm", "Per action, on 45 nm arithmetic alone") + "; "
+            + part("arithmetic_sram_45nm", f"with every weight read from {where} added") + "; and "
+            + part("loihi_vs_45nm_sram", "with the spiking actor on Loihi against the deep actor at 45 nm "
+                                         "with its reads,") + ".")
+
+
+def nj(joules):
+    """nJ, in words: whole nJ from 100 up, else three significant digits."""
+    value = joules * 1e9
+    return f"{value:,.0f}" if value >= 100 else f"{value:.3g}"
+
+
+def size_text(size):
+    return f"{size // (1024 * 1024)} MB" if size >= 1024 * 1024 else f"{size // 1024} KB"

@@ -1,7 +1,9 @@
 import numpy as np
 import pytest
 
-from snnrl.energy import deep_energy, energy_table, spiking_energy
+from snnrl.energy import (chip_energy, deep_energy, energy_table, sram_access_energy, sram_table, spiking_energy,
+                          verdict, weight_memory_bytes, with_sram)
+from snnrl.fixed_point import quantise
 from snnrl.lif import SpikingActor
 
 
@@ -36,3 +38,62 @@ def test_from_a_real_actor_call():
     assert e["sops"] == (4 + 2) * 8 + hidden_spikes * 2   # x = 1 fires 4 of 4 steps, -0.5 fires 2
     with pytest.raises(ValueError, match="2 spike-count arrays for 3 layers"):
         spiking_energy((6, 8, 2), 4, actor.spike_counts()[:2])
+
+
+def test_sram_reads_by_hand():
+    """Sizes (2, 3, 1): 9 weights + 4 biases = 13 x 4 bytes = 52 bytes: the 8 KB SRAM, 10 pJ
+    per 64-bit access, 5 pJ per 32-bit weight. Spiking: 12 SOPs read 12 weights; deep: 9 MACs."""
+    counts = [np.array([[1, 2]]), np.array([[0, 1, 2]]), np.array([[1]])]
+    h = with_sram(spiking_energy((2, 3, 1), 2, counts), (2, 3, 1))
+    d = with_sram(deep_energy((2, 3, 1)), (2, 3, 1))
+    assert h["weight_memory_bytes"] == 52 and h["sram_bytes"] == 8 * 1024
+    assert h["weight_reads"] == 12 and h["energy_per_read_J"] == pytest.approx(5e-12)
+    assert h["energy_45nm_sram_J"] == pytest.approx(12 * 0.9e-12 + 12 * 5e-12)
+    assert d["weight_reads"] == 9 and d["energy_45nm_sram_J"] == pytest.approx(9 * 4.6e-12 + 9 * 5e-12)
+    assert h["energy_45nm_J"] == pytest.approx(12 * 0.9e-12)          # the arithmetic as before
+    t = sram_table(h, d)
+    assert t["arithmetic_45nm"]["ratio"] == pytest.approx(10.8 / 41.4)
+    assert t["arithmetic_sram_45nm"]["ratio"] == pytest.approx(70.8 / 86.4)
+    assert t["loihi_vs_45nm_sram"]["ratio"] == pytest.approx((12 * 23.6 + 8 * 81) / 86.4)
+    assert t["verdict"] == verdict(t) == (
+        "Per action, on 45 nm arithmetic alone the spiking actor spends less (0.0108 against 0.0414 nJ); "
+        "with every weight read from an SRAM of 8 KB added the spiking actor spends less (0.0708 against "
+        "0.0864 nJ); and with the spiking actor on Loihi against the deep actor at 45 nm with its reads, "
+        "the deep actor spends less (0.931 against 0.0864 nJ).")
+
+
+def test_the_sram_is_the_smallest_that_holds_the_weights():
+    assert sram_access_energy(8 * 1024) == (8 * 1024, 10e-12)
+    assert sram_access_energy(8 * 1024 + 1) == (32 * 1024, 20e-12)
+    assert sram_access_energy(300_000) == (1024 * 1024, 100e-12)
+    with pytest.raises(ValueError, match="exceed the largest SRAM"):
+        sram_access_energy(1024 * 1024 + 1)
+    # the default actors in fp32: 18-256-256-20 (+ a 20-weight readout) and 9-256-256-2
+    assert weight_memory_bytes((18, 256, 256, 20), readout_weights=20) == 4 * (75_264 + 532 + 20)
+    assert weight_memory_bytes((9, 256, 256, 2)) == 4 * (68_352 + 514)
+    assert weight_memory_bytes((9, 256, 256, 2), weight_bits=8) == 68_352 + 514
+
+
+def test_the_default_actors_at_the_figures_of_the_report():
+    """About 78 against 314 nJ on arithmetic (86,700 SOPs, 68,352 MACs); each weight read from
+    the 1 MB SRAM costs 50 pJ, more than either operation."""
+    sops = 86_700.0
+    counts = [np.full((1, 18), sops / 18 / 256), np.zeros((1, 256)), np.zeros((1, 256)), np.zeros((1, 20))]
+    h = with_sram(spiking_energy((18, 256, 256, 20), 5, counts, readout_macs=20), (18, 256, 256, 20))
+    d = with_sram(deep_energy((9, 256, 256, 2)), (9, 256, 256, 2))
+    assert h["sops"] == pytest.approx(sops) and d["macs"] == 68_352
+    assert h["energy_per_read_J"] == d["energy_per_read_J"] == pytest.approx(50e-12)
+    t = sram_table(h, d)
+    assert t["arithmetic_45nm"]["ratio"] < 1 < t["arithmetic_sram_45nm"]["ratio"]
+    assert "the deep actor spends less (4,4" in t["verdict"] and "an SRAM of 1 MB" in t["verdict"]
+
+
+def test_chip_energy_of_the_integer_actor():
+    actor = SpikingActor(3, 2, hidden=(8,), timesteps=4, encoding="deterministic", rng=np.random.default_rng(0))
+    q = quantise(actor, 8)
+    q(np.array([[1.0, -0.5, 0.0]], np.float32))
+    e = chip_energy((6, 8, 2), 4, q.spike_counts(), bias_sops=q.bias_sops())
+    base = spiking_energy((6, 8, 2), 4, q.spike_counts())
+    assert e["sops"] == base["sops"] == (4 + 2) * 8 + q.last_spikes[1].sum() * 2
+    assert q.bias_sops() == 4 * (8 + 2)                    # one always-on axon per layer here
+    assert e["energy_loihi_bias_axons_J"] == pytest.approx(base["energy_loihi_J"] + 40 * 23.6e-12)
