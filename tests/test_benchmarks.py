@@ -117,3 +117,15 @@ def test_the_seed_study_scores_a_run_as_its_own_metrics(tmp_path):
     assert seeds.score(tmp_path, "reach", 5) == {}
     out = run("seeds.py", "--out", str(tmp_path), "--counts", "3,5")
     assert "| default | 3 |" in out and "fewer than 5 seeds" in out
+
+
+def test_the_fixed_point_study_prints_its_table(tmp_path):
+    """Tiny trainings, two configurations, the remedy forced (a tolerance below any loss)."""
+    out = run("fixed_point_study.py", "--quick", "--tasks", "reach", "--seeds", "3", "--bits", "8,4",
+              "--configs", "2", "--trials", "1", "--models", str(tmp_path), "--finetune", "1",
+              "--tolerance", "-1", "--json", str(tmp_path / "rows.json"))
+    for row in ("| reach | float32 |", "| reach | 8 bits, pow2 |", "| reach | 4 bits, pow2 |",
+                "| reach | 4 bits, pow2, finetune 1 |"):
+        assert row in out, out
+    rows = json.loads((tmp_path / "rows.json").read_text())
+    assert len(rows) == 5 and (tmp_path / "reach-hybrid-seed3.npz").exists()
