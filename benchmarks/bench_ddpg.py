@@ -1,5 +1,5 @@
 """Milliseconds per DDPG update for both agents, and training steps per second with the
-environment, at the default sizes (SPEC §5, §6): float32, batch 128.
+environment, at the default sizes (design §5, §6): float32, batch 128.
 
     python benchmarks/bench_ddpg.py [--updates N] [--steps N]
 """

@@ -1,4 +1,4 @@
-"""The full run's budget on this machine (SPEC §8), and a run's normalised minutes against it.
+"""The full run's budget on this machine (design §8), and a run's normalised minutes against it.
 
     python benchmarks/budget.py [--metrics PATH]
 
@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from snnrl.run.plan import machine_speed  # noqa: E402
-from snnrl.results.metrics import BUDGET_MINUTES, REFERENCE_SPEED  # noqa: E402  (SPEC §8)
+from snnrl.results.metrics import BUDGET_MINUTES, REFERENCE_SPEED  # noqa: E402  (design §8)
 
 
 def normalised(wall_minutes, speed):

@@ -3,7 +3,7 @@ shapes on this machine (float32, one BLAS thread), against the update's own time
 
     python benchmarks/floor.py [--updates N] [--repeats N] [--rounds N]
 
-An update (DDPG.update, SPEC §6) is one critic step per critic and, every policy_delay
+An update (DDPG.update, design §6) is one critic step per critic and, every policy_delay
 updates, one actor step. Its products, for batch B, critic widths c and actor widths a
 (the spiking actor's run on T B rows, one per timestep and sample):
 

@@ -5,7 +5,7 @@
 
 Needs the extra `bench` (pip install -e ".[bench]": jax, jaxlib, optax), never a
 dependency of the package. What one call computes is what one DDPG.update computes
-(SPEC §6; snnrl.ddpg): TD3's twin critics 256-256 ReLU on concat(obs, act), the smaller
+(design §6; snnrl.ddpg): TD3's twin critics 256-256 ReLU on concat(obs, act), the smaller
 target estimate, target smoothing noise 0.2 clipped at 0.5, y = r + gamma (1 - done)
 min Q', each critic's squared TD error, Adam (Kingma & Ba, optax.adam) at snnrl's learning
 rates; every second call also the actor step, L = -Q_1(s, mu(s)) + 0.2 mean(z^2) on the

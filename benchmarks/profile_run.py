@@ -1,5 +1,5 @@
 """Where a full default run's CPU-seconds go, by part, estimated from short trainings:
-its 18 default trainings and their evaluations (not the plain-DDPG rows of issue 26, nor
+its 18 default trainings and their evaluations (not the plain-DDPG rows, nor
 the generalisation evaluations).
 
     python benchmarks/profile_run.py [--metrics PATH] [--results DIR] [--episodes N]

@@ -1,4 +1,4 @@
-"""How a run's reach intervals narrow with the number of seeds (issue 20's seed study).
+"""How a run's reach intervals narrow with the number of seeds (the seed study).
 
     python benchmarks/seeds.py [--out results] [--task reach] [--counts 3,5,10]
 

@@ -2,7 +2,7 @@
 
 A `Tensor` wraps an ndarray. Every primitive below computes its output array and
 defines, right beside it, a vector-Jacobian product `vjp(g)` that maps the gradient
-of the output to one gradient per input (micrograd's layout, STYLE.md 2). `op()`
+of the output to one gradient per input (micrograd's layout). `op()`
 links the result into the graph; `Tensor.backward()` visits the graph in reverse
 topological order, found iteratively (an unrolled spiking network is thousands of
 nodes deep), and *accumulates* (`+=`) each vjp into its input's `.grad`: a node

@@ -5,7 +5,7 @@ Only the actor differs; the critic, the replay buffer, the targets and the losse
 the same. The actor minimises L = -Q(s, mu(s)) (Eq. 1); the critic minimises the
 squared TD error (§3). Four documented options, TD3's stabilisers (Fujimoto et al.
 2018) and a pre-activation penalty, are on by default for both agents, because plain
-DDPG with the deep actor did not learn reach within the paper's budget (SPEC §6;
+DDPG with the deep actor did not learn reach within the paper's budget (design §6;
 docs/tuning.md#td3-stabilisers); `DDPGConfig.plain()` switches them off.
 """
 
@@ -38,11 +38,11 @@ class DDPGConfig:
     critic_lr: float = 3e-4
     """Adam step size of the critic (*) Tang et al.: 1e-4"""
     batch_size: int = 128
-    """transitions per update (*) Tang et al.: 256 (SPEC §5: sizes for 2 cores)"""
+    """transitions per update (*) Tang et al.: 256 (design §5: sizes for 2 cores)"""
     buffer_size: int = 100_000
     """replay capacity in transitions (Tang et al.: 1e5)"""
     critic_hidden: tuple = (256, 256)
-    """critic MLP widths, ReLU (*) Tang et al.: 512-512-512 (SPEC §5)"""
+    """critic MLP widths, ReLU (*) Tang et al.: 512-512-512 (design §5)"""
     warmup_steps: int = 1000
     """uniformly random actions before the first update"""
     noise_start: float = 0.3

@@ -2,7 +2,7 @@
 
 The paper (§3) trains an actor of leaky integrate-and-fire neurons with STBP
 (Wu et al. 2018) and a rectangular pseudo-gradient; the constants it leaves open come
-from the code of Tang et al. 2020 (SDDPG), which it builds on (SPEC §1). Per layer l
+from the code of Tang et al. 2020 (SDDPG), which it builds on (design §1). Per layer l
 and timestep t = 1..T, with o^0_t the input spikes:
 
     c_t = 0.5 c_{t-1} + o^{l-1}_t W + b             current, bias injected every step
@@ -119,7 +119,7 @@ def lif_forward(current, ramp=False):
 
     `ramp=True` replaces the Heaviside spike by its surrogate's antiderivative
     clip((v - V_th + a) / (2a), 0, 1), a forward whose exact derivative is the rectangle:
-    the gradient check runs it against finite differences (STYLE.md 5).
+    the gradient check runs it against finite differences.
     """
     voltage, spikes = np.empty_like(current), np.empty_like(current)
     c = np.zeros_like(current[0])
@@ -236,7 +236,7 @@ def stbp(spikes, params, detach_reset=False, ramp=False, record=None, with_volta
 # ---- the actor -------------------------------------------------------------------
 
 class SpikingActor:
-    """Observations -> spikes -> LIF layers -> actions in [-1, 1] (SPEC §5, §10).
+    """Observations -> spikes -> LIF layers -> actions in [-1, 1] (design §5, §10).
 
     obs_dim, act_dim: sizes; hidden: LIF layer widths (Tang et al. used 256-256-256);
     timesteps: T; encoding: "bernoulli" (Tang et al.; spikes drawn from `rng`) or

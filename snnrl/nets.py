@@ -1,4 +1,4 @@
-"""Dense layers and MLPs: the deep critic and the classical DDPG actor (SPEC §5).
+"""Dense layers and MLPs: the deep critic and the classical DDPG actor (design §5).
 
 Weights are stored (in, out) so a batch multiplies as `x @ W + b`, and start from
 PyTorch's default uniform init U(-1/sqrt(in), 1/sqrt(in)) for weight and bias

@@ -1,4 +1,4 @@
-"""Neuromorphic export: the spiking actor as a NIR graph (SPEC §12).
+"""Neuromorphic export: the spiking actor as a NIR graph (design §12).
 
 The paper's case for the hybrid agent is that its actor runs on neuromorphic hardware
 (§1, §5). NIR, the Neuromorphic Intermediate Representation (the `nir` package; Pedersen
@@ -65,7 +65,7 @@ def missing_nir():
 # ---- SpikingActor -> NIR -----------------------------------------------------------------
 
 def cuba_lif(nir, n, dt=DT, v_threshold=V_TH):
-    """Our LIF (snnrl.lif) as n CubaLIF neurons under forward Euler with step dt (SPEC §12);
+    """Our LIF (snnrl.lif) as n CubaLIF neurons under forward Euler with step dt (design §12);
     `v_threshold` other than V_TH for a quantised layer (in its weights' units)."""
     tau_syn = dt / (1 - CURRENT_DECAY)              # 1 - dt / tau_syn = CURRENT_DECAY
     tau_mem = dt / (1 - VOLTAGE_DECAY)              # 1 - dt / tau_mem = VOLTAGE_DECAY
@@ -416,7 +416,7 @@ def describe(graph):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="snnrl-nir",
-                                     description="Export a hybrid agent's spiking actor to a NIR file (SPEC §12).")
+                                     description="Export a hybrid agent's spiking actor to a NIR file (design §12).")
     parser.add_argument("checkpoint", help="a training checkpoint, e.g. results/checkpoints/reach-hybrid-seed0.npz")
     parser.add_argument("out", help="the NIR file to write, e.g. reach-hybrid-seed0.nir")
     parser.add_argument("--which", choices=("best", "final"), default="best",

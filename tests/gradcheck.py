@@ -1,4 +1,4 @@
-"""Float64 central-difference gradient checks shared by the test files (STYLE.md 5)."""
+"""Float64 central-difference gradient checks shared by the test files."""
 
 import numpy as np
 

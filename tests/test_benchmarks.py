@@ -1,4 +1,4 @@
-"""Smoke tests of the benchmark scripts of issue 21 with tiny budgets (STYLE.md 13), and the
+"""Smoke tests of the benchmark scripts with tiny budgets, and the
 FLOP count of benchmarks/floor.py by hand."""
 
 import importlib.util

@@ -1,4 +1,4 @@
-"""NIR export (snnrl.neuromorphic, SPEC §12): parameters, round trip, refusals, files and
+"""NIR export (snnrl.neuromorphic, design §12): parameters, round trip, refusals, files and
 the command line need only `nir`; the oracles, snnTorch and Norse (frameworks no one here
 wrote), must step spike for spike with SpikingActor.last_spikes on what we export.
 
@@ -69,7 +69,7 @@ def same_actor(a, b):
         sa[k].data.dtype == sb[k].data.dtype and sa[k].data.tobytes() == sb[k].data.tobytes() for k in sa)
 
 
-# ---- the graph (SPEC §12) ----------------------------------------------------------------
+# ---- the graph (design §12) ----------------------------------------------------------------
 
 def test_the_graph_is_our_lif_as_cuba_lif_under_forward_euler(nir):
     a = actor(hidden=(12, 8))
@@ -85,7 +85,7 @@ def test_the_graph_is_our_lif_as_cuba_lif_under_forward_euler(nir):
         # forward Euler: I_t = (1 - dt/tau_syn) I + (dt/tau_syn) w_in S, v_t = (1 - dt/tau_mem) v + (dt/tau_mem) r I
         assert np.all(1 - dt / lif.tau_syn == CURRENT_DECAY) and np.all(1 - dt / lif.tau_mem == VOLTAGE_DECAY)
         assert np.all(lif.w_in * dt / lif.tau_syn == 1) and np.all(lif.r * dt / lif.tau_mem == 1)
-        assert np.all(lif.w_in == 2) and np.all(lif.r == 4)            # SPEC §12's values
+        assert np.all(lif.w_in == 2) and np.all(lif.r == 4)            # design §12's values
         assert np.all(lif.v_leak == 0) and np.all(lif.v_reset == 0) and np.all(lif.v_threshold == V_TH)
 
 
@@ -456,7 +456,7 @@ def test_snntorch_and_norse_step_spike_for_spike_with_ours(oracles, tmp_path, de
 
 
 def test_norse_needs_our_dt(oracles, tmp_path):
-    """SPEC §12: Norse's default dt = 1e-3 is not the graph's step."""
+    """design §12: Norse's default dt = 1e-3 is not the graph's step."""
     a = random_actor(np.random.default_rng(5), "rate")
     graph = nm.to_nir(a)
     spikes = a.encode(np.random.default_rng(6).uniform(-1, 1, (64, a.obs_dim)))

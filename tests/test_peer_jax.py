@@ -86,7 +86,7 @@ def test_an_update_of_the_peer_lands_where_snnrl_s_does(peer, kind):
 
 
 def test_the_script_runs(peer):
-    """benchmarks/peer_jax.py with tiny budgets (STYLE.md 13): the checks and the table."""
+    """benchmarks/peer_jax.py with tiny budgets: the checks and the table."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "peer_jax.py"), "--agents", "ddpg",
                            "--rounds", "1", "--updates", "2", "--check-updates", "2"],

@@ -49,7 +49,7 @@ def test_the_sets_follow_the_recipe(tune):
         dx = abs(config["box"][0] - config["start"][0])
         dy = abs(config["box"][1] - config["start"][1])
         assert dy < dx / 2
-    # as stop 11 counted in the historical validation set: 5 of its 30 are low starts
+    # as counted in the historical validation set: 5 of its 30 are low starts
     assert sum(tune._is_low_start(c) for c in validation) == 5
 
 

@@ -1,4 +1,4 @@
-"""Energy per action of the two actors, from operation counts (SPEC §9).
+"""Energy per action of the two actors, from operation counts (design §9).
 
 The paper motivates the spiking actor by its energy on neuromorphic hardware (§1, §5)
 but reports no figure; this estimate counts operations on the evaluation rollouts:
