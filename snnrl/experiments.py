@@ -162,10 +162,12 @@ def make_actor(agent, obs_dim, act_dim, protocol, rng):
     return agent_of(agent).make_actor(obs_dim, act_dim, protocol, rng)
 
 
-def make_agent(task, agent, protocol, rng):
+def make_agent(task, agent, protocol, rng, training=None):
+    """DDPG on the actor of `agent`, or the learner of a task's own training (Task.trainer)."""
     env = make_env(task)
     actor = make_actor(agent, env.obs_dim, env.act_dim, protocol, rng)
-    return DDPG(actor, env.obs_dim, env.act_dim, protocol.ddpg, rng, protocol.update_every[task])
+    learner = training.learner if training else DDPG
+    return learner(actor, env.obs_dim, env.act_dim, protocol.ddpg, rng, protocol.update_every[task])
 
 
 # ---- training (design §2.10, §6, §7) ------------------------------------------------------
@@ -232,7 +234,8 @@ def train(task, agent, seed, protocol=None, progress=None):
         raise ValueError(f"task {task!r} is an evaluation of trained tasks, not trained itself")
     protocol = protocol or Protocol()
     agent_rng, env_rng, jitter_rng, low_rng, check_rng = np.random.default_rng(seed).spawn(5)
-    learner = make_agent(task, agent, protocol, agent_rng)
+    training = declared.trainer(declared, seed) if declared.trainer else None   # its own stream
+    learner = make_agent(task, agent, protocol, agent_rng, training)
     env = make_env(task, seed=int(env_rng.integers(2 ** 31)))
     configs = declared.train
     episodes = protocol.episodes_per_env * len(configs)
@@ -241,6 +244,8 @@ def train(task, agent, seed, protocol=None, progress=None):
     start = time.perf_counter()
     for episode in range(1, episodes + 1):
         options = jitter(configs[(episode - 1) % len(configs)], jitter_rng)
+        if training:                        # e.g. a restart along a demonstration
+            options = training.start(options, episode, episodes)
         total, steps, info = run_episode(env, learner, options)
         for key, value in zip(curve, (total, bool(info["success"]), steps, info["event"])):
             curve[key].append(value)

@@ -72,6 +72,10 @@ class Task:
     """relative wall time of a training: the plan starts the longest first"""
     generalisation: tuple = None
     """the generalisation placements; None: drawn at registration if `generalise`"""
+    trainer: object = None
+    """a training of its own: trainer(task, seed) -> an object with learner(actor, obs_dim,
+    act_dim, config, rng, update_every) (a ddpg.DDPG) and start(options, episode, episodes)
+    (an episode's reset options); None: DDPG on the placements as drawn (experiments.train)"""
 
     @property
     def trained(self):

@@ -393,3 +393,15 @@ END_TO_END = register(Task(
 CHAINED = register(Task(
     "chained", chain=("reach", "transfer"), stream=3, trials=50, evaluation=REACH.evaluation,
     caption="Chained reach → scripted grasp → transfer (beyond the paper)", views=True))
+
+# ---- beyond the paper: end-to-end that learns (design §15) ---------------------------------
+
+from snnrl.demo_ddpg import Scheme            # noqa: E402 (demo_ddpg reads RewardConfig above)
+from snnrl.pick_place import PickPlaceEnv     # noqa: E402
+
+END_TO_END_LEARNED = register(Task(
+    "end_to_end_learned", PickPlaceEnv, stream=4, trials=END_TO_END.trials, train=END_TO_END.train,
+    evaluation=END_TO_END.evaluation, generalise=True, update_every=4, trainer=Scheme(),
+    table="end_to_end", row="learned (design §15)",
+    figures=(Figure("end_to_end", "fig11_end_to_end_learned.png", "End-to-end learned (beyond the paper), "
+                    "hybrid DDPG", "hybrid"),), views=True, training_cost=3.0))

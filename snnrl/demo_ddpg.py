@@ -1,0 +1,190 @@
+"""DDPG from demonstrations (Nair et al. 2018) for either actor, and the training of
+end_to_end_learned that uses it (design §15): a demonstration buffer whose transitions
+join every critic batch, a behaviour-cloning loss on them, kept only where the critic
+rates the demonstrated action above the actor's (the Q-filter), and episodes restarted
+along the scripted demonstration (Salimans and Chen 2018).
+
+Per update, N_R transitions from the replay buffer and N_D from the demonstration buffer
+form one batch; the critics learn the TD error on all of it (snnrl.ddpg), and the actor
+
+    L = -Q(s, mu(s))                                        over all N_R + N_D rows (Eq. 1)
+      + preact_penalty mean(z^2)                            (snnrl.ddpg)
+      + bc_weight / N_D sum_demo ||mu(s_i) - a_i||^2 1[Q(s_i, a_i) > Q(s_i, mu(s_i))]
+
+The loss is composed of snnrl.autograd primitives, so it back-propagates through the
+spiking actor's STBP op as through the deep actor. An action label a_i may differ from
+the action the transition executed (a noisy demonstration labelled by the clean one,
+DART: Laskey et al. 2017): the critic learns from what was done, the actor copies the label.
+
+`Scheme` is a Task's `trainer` (snnrl.registry): experiments.train asks it, per training,
+for the learner (DemoDDPG, its buffer filled) and for each episode's reset options.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from snnrl.autograd import Tensor, no_grad
+from snnrl.ddpg import DDPG, ReplayBuffer, _set_requires_grad
+from snnrl.pick_place import demo_action
+from snnrl.placements import jitter
+
+
+class DemoBuffer(ReplayBuffer):
+    """A ReplayBuffer whose transitions also carry the demonstrator's action label."""
+
+    def __init__(self, obs_dim, act_dim, capacity):
+        super().__init__(obs_dim, act_dim, capacity)
+        self.label = np.zeros((self.capacity, act_dim), np.float32)
+
+    def add(self, obs, act, rew, next_obs, terminated, label=None):
+        self.label[self.index] = act if label is None else label
+        super().add(obs, act, rew, next_obs, terminated)
+
+    def sample(self, batch_size, rng):
+        idx = rng.integers(0, self.size, batch_size)
+        return (self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx],
+                self.terminated[idx], self.label[idx])
+
+
+class DemoDDPG(DDPG):
+    """snnrl.ddpg.DDPG with a demonstration buffer and the Q-filtered BC loss (module
+    docstring). demo_batch: N_D; bc_weight: the loss's weight (0: the demonstrations only
+    feed the critic); q_filter: False clones every demonstrated action."""
+
+    def __init__(self, actor, obs_dim, act_dim, config=None, rng=None, update_every=1,
+                 demo_batch=32, bc_weight=1.0, q_filter=True, demo_capacity=50_000):
+        super().__init__(actor, obs_dim, act_dim, config, rng, update_every)
+        self.demo = DemoBuffer(obs_dim, act_dim, demo_capacity)
+        self.demo_batch, self.bc_weight, self.q_filter = int(demo_batch), float(bc_weight), bool(q_filter)
+        self._demo_part = None           # (first demo row, labels) of the batch being updated
+        self.bc_stats = {"kept": 0.0, "bc": 0.0}
+
+    def add_demo(self, obs, act, rew, next_obs, terminated, label=None):
+        self.demo.add(obs, act, rew, next_obs, terminated, label)
+
+    def update(self, obs, act, rew, next_obs, terminated):
+        """One update on the replay batch joined by demo_batch demonstration transitions."""
+        if len(self.demo) == 0 or self.demo_batch == 0:
+            self._demo_part = None
+            return super().update(obs, act, rew, next_obs, terminated)
+        d_obs, d_act, d_rew, d_next, d_term, d_label = self.demo.sample(self.demo_batch, self.rng)
+        self._demo_part = (len(obs), d_label)
+        return super().update(np.concatenate([obs, d_obs]), np.concatenate([act, d_act]),
+                              np.concatenate([rew, d_rew]), np.concatenate([next_obs, d_next]),
+                              np.concatenate([terminated, d_term]))
+
+    def _actor_step(self, obs):
+        """L = -Q(s, mu(s)) + the pre-activation penalty + the Q-filtered BC loss."""
+        if self._demo_part is None or self.bc_weight == 0:
+            return super()._actor_step(obs)
+        cfg, (n, labels) = self.config, self._demo_part
+        critic = self.critics[0]
+        critic_params = critic.parameters()
+        _set_requires_grad(critic_params, False)   # the critic is a constant here
+        try:
+            self.actor_opt.zero_grad()
+            actions = self.actor(obs)
+            loss = -critic(obs, actions).mean()                        # L = -Q (Eq. 1)
+            z = getattr(self.actor, "preactivation", None)
+            if cfg.preact_penalty > 0 and z is not None:
+                loss = loss + cfg.preact_penalty * (z * z).mean()
+            keep = np.ones(len(labels), np.float32)
+            if self.q_filter:                                          # Nair et al.'s Q-filter
+                with no_grad():
+                    q_demo = critic(obs[n:], labels).data[:, 0]
+                    q_actor = critic(obs[n:], actions.data[n:]).data[:, 0]
+                keep = (q_demo > q_actor).astype(np.float32)
+            diff = actions[n:] - Tensor(labels)
+            bc = ((diff * diff).sum(axis=1) * Tensor(keep)).mean()    # 1/N_D sum ||mu(s) - a||^2 [kept]
+            loss = loss + self.bc_weight * bc
+            loss.backward()
+            self.actor_opt.step()
+            self.bc_stats = {"kept": float(keep.mean()), "bc": float(bc.data)}
+        finally:
+            _set_requires_grad(critic_params, True)
+        return float(loss.data)
+
+
+# ---- the training of end_to_end_learned ---------------------------------------------------
+
+@dataclass(frozen=True)
+class Scheme:
+    """The levers of the training (design §15); a Task's `trainer`. Levers off: DDPG."""
+
+    restart_prob: float = 0.5
+    """share of episodes restarted along the demonstration, at a uniform fraction of it"""
+    demo_episodes: int = 40
+    """demonstrator episodes in the demonstration buffer (0: none, no BC loss)"""
+    demo_noise: float = 0.1
+    """std of the Gaussian noise on the demonstrator's executed actions (DART)"""
+    demo_batch: int = 32
+    """demonstration transitions joined to every update's batch"""
+    bc_weight: float = 1.0
+    """weight of the Q-filtered behaviour-cloning loss (0: the demonstrations feed the critic only)"""
+    q_filter: bool = True
+    """keep the BC loss only where Q(s, a_demo) > Q(s, mu(s))"""
+
+    def __call__(self, task, seed):
+        """The per-training state: its own random stream, so the agent's stay as they are."""
+        return Training(self, task, np.random.default_rng([seed, 0x5eed]))
+
+
+class Training:
+    """One training's demonstrations and restarts (experiments.train calls both)."""
+
+    def __init__(self, scheme, task, rng):
+        self.scheme, self.task, self.rng = scheme, task, rng
+        self.demo_success = None
+
+    def learner(self, actor, obs_dim, act_dim, config, rng, update_every):
+        """DemoDDPG (plain DDPG without demonstrations), its buffer filled."""
+        s = self.scheme
+        if not s.demo_episodes:
+            return DDPG(actor, obs_dim, act_dim, config, rng, update_every)
+        learner = DemoDDPG(actor, obs_dim, act_dim, config, rng, update_every, demo_batch=s.demo_batch,
+                           bc_weight=s.bc_weight, q_filter=s.q_filter)
+        self.demo_success = fill_demos(learner, self.task, s, self.rng)
+        return learner
+
+    def start(self, options, episode, episodes):
+        """The episode's reset options: a restart along the demonstration, restart_prob of them."""
+        if self.rng.random() >= self.scheme.restart_prob:
+            return options
+        handover = int(self.rng.random() * demo_length(self.task, options))
+        return {**options, "handover": handover} if handover else options
+
+
+def demo_length(task, options):
+    """Steps the demonstrator takes to the goal from `options` (its whole episode if it fails)."""
+    env = task.env(_rewards())
+    env.reset(options=options)
+    for steps in range(1, env.max_episode_steps + 1):
+        _, _, terminated, truncated, _ = env.step(demo_action(env.world, env.goal))
+        if terminated or truncated:
+            return steps
+    return env.max_episode_steps
+
+
+def fill_demos(learner, task, scheme, rng):
+    """scheme.demo_episodes demonstrator episodes on the jittered training placements into
+    learner's demonstration buffer, the executed action noisy, the label clean. Returns
+    their success rate."""
+    env, wins = task.env(_rewards()), 0
+    for k in range(scheme.demo_episodes):
+        obs, _ = env.reset(options=jitter(task.train[k % len(task.train)], rng))
+        while True:
+            label = np.asarray(demo_action(env.world, env.goal), np.float32)
+            act = np.clip(label + scheme.demo_noise * rng.normal(size=3), -1, 1).astype(np.float32)
+            next_obs, reward, terminated, truncated, info = env.step(act)
+            learner.add_demo(obs, act, reward, next_obs, terminated, label)
+            obs = next_obs
+            if terminated or truncated:
+                wins += info["success"]
+                break
+    return wins / max(1, scheme.demo_episodes)
+
+
+def _rewards():
+    from snnrl.tasks import RewardConfig   # tasks declares the task with this module's Scheme
+    return RewardConfig()
