@@ -30,6 +30,12 @@ from snnrl.pick_place import demo_action
 from snnrl.placements import jitter
 
 
+def bc_loss(actions, labels, keep):
+    """1/N_D sum_i ||mu(s_i) - a_i||^2 keep_i (Nair et al. 2018, Eq. 4 with the Q-filter)."""
+    diff = actions - Tensor(np.asarray(labels, actions.data.dtype))
+    return ((diff * diff).sum(axis=1) * Tensor(np.asarray(keep, actions.data.dtype))).mean()
+
+
 class DemoBuffer(ReplayBuffer):
     """A ReplayBuffer whose transitions also carry the demonstrator's action label."""
 
@@ -95,8 +101,7 @@ class DemoDDPG(DDPG):
                     q_demo = critic(obs[n:], labels).data[:, 0]
                     q_actor = critic(obs[n:], actions.data[n:]).data[:, 0]
                 keep = (q_demo > q_actor).astype(np.float32)
-            diff = actions[n:] - Tensor(labels)
-            bc = ((diff * diff).sum(axis=1) * Tensor(keep)).mean()    # 1/N_D sum ||mu(s) - a||^2 [kept]
+            bc = bc_loss(actions[n:], labels, keep)
             loss = loss + self.bc_weight * bc
             loss.backward()
             self.actor_opt.step()

@@ -1,0 +1,187 @@
+"""end_to_end_learned: the environment's API, the demonstrator, restarts along it, the
+shaping's telescoping sum, the Q-filtered BC loss (its gradient and its pull on either
+actor), and a short training's determinism through experiments.train."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gradcheck import check_grad
+from snnrl.ddpg import DDPGConfig
+from snnrl.autograd import Tensor
+from snnrl.demo_ddpg import DemoDDPG, bc_loss
+from snnrl.experiments import Protocol, evaluate, make_actor, summarise, train
+from snnrl.pick_place import PickPlaceEnv, Shaping, demo_action
+from snnrl.placements import jitter
+from snnrl.tasks import TASKS, RewardConfig, make_env
+
+TASK = TASKS["end_to_end_learned"]
+INFO_KEYS = {"gripper_xy", "box_xy", "box_angle", "goal_xy", "opening", "contact", "collinear",
+             "success", "event", "time"}
+
+
+def demo_episode(env, options):
+    obs, info = env.reset(options=options)
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(demo_action(env.world, env.goal))
+        assert obs.dtype == np.float32 and obs.shape == (env.obs_dim,) and np.all(np.abs(obs) <= 1)
+        assert isinstance(reward, float) and isinstance(terminated, bool) and isinstance(truncated, bool)
+        total, steps = total + reward, steps + 1
+        if terminated or truncated:
+            return total, steps, info
+
+
+class Eq5Env(PickPlaceEnv):
+    observation = "eq5"
+
+
+@pytest.mark.parametrize("env_class", [PickPlaceEnv, Eq5Env])
+def test_demonstrator_succeeds_on_training_placements(env_class):
+    env = env_class(RewardConfig())
+    rng = np.random.default_rng(0)
+    for config in TASK.train:
+        _, steps, info = demo_episode(env, jitter(config, rng))
+        assert info["success"] and info["event"] == "goal" and steps < 80
+        assert set(info) == INFO_KEYS
+
+
+def test_declaration_shares_end_to_end_evaluation():
+    e2e = TASKS["end_to_end"]
+    assert TASK.evaluation == e2e.evaluation and TASK.trials == e2e.trials and TASK.train == e2e.train
+    assert TASK.table == "end_to_end" and TASK.row and len(TASK.generalisation) > 0
+    assert TASK.stream not in [t.stream for t in TASKS.values() if t.name != TASK.name]
+
+
+def test_reset_refuses_bad_options():
+    with pytest.raises(ValueError, match="handover"):
+        make_env(TASK.name).reset(options={"hand": 3})
+    with pytest.raises(ValueError, match="handover"):
+        make_env(TASK.name).reset(options={**TASK.train[0], "handover": -1})
+
+
+def test_handover_starts_from_the_demonstrators_state():
+    config = TASK.train[0]
+    a, b = make_env(TASK.name), make_env(TASK.name)
+    a.reset(options=config)
+    for _ in range(20):
+        a.step(demo_action(a.world, a.goal))
+    obs, info = b.reset(options={**config, "handover": 20})
+    assert b.demo_steps == 20 and b._steps == 0 and info["time"] == 0.0
+    assert info["gripper_xy"] == a.world.grasp_xy and info["box_xy"] == a.world.box_pose[:2]
+    # a handover past the demonstrator's goal starts over from the placement's start
+    obs, info = b.reset(options={**config, "handover": 400})
+    assert b.demo_ended == "goal" and math.dist(info["gripper_xy"], config["start"]) < 1e-6
+
+
+class Unshaped(PickPlaceEnv):
+    shaping = Shaping()
+
+
+class Shaped(PickPlaceEnv):
+    shaping = Shaping(gamma=0.95, w_reach=3.0, w_open=1.0, w_hold=5.0, w_carry=4.0)
+
+
+@pytest.mark.parametrize("config", [0, 1, 2, 3])
+def test_shaping_is_potential_based(config):
+    """Shaped minus unshaped rewards telescope: sum_t gamma^t F_t = gamma^T Phi(s_T) - Phi(s_0)
+    with Phi(s_T) = 0 at the goal, so the discounted difference is -Phi(s_0) (Ng et al. 1999)."""
+    plain, shaped = Unshaped(RewardConfig()), Shaped(RewardConfig())
+    plain.reset(options=TASK.train[config])
+    shaped.reset(options=TASK.train[config])
+    phi0 = shaped.measured[2]
+    diff, t, phis = 0.0, 0, set()
+    while True:
+        action = demo_action(plain.world, plain.goal)
+        _, r0, done, truncated, info = plain.step(action)
+        _, r1, _, _, _ = shaped.step(action)
+        phis.add(round(shaped.measured[2], 3))
+        diff += 0.95 ** t * (r1 - r0)
+        t += 1
+        if done or truncated:
+            break
+    assert info["success"] and len(phis) > 10         # the potential moved along the way
+    assert diff == pytest.approx(-phi0, abs=1e-6)
+
+
+def test_bc_loss_gradient():
+    rng = np.random.default_rng(3)
+    labels = rng.uniform(-1, 1, (6, 3))
+    keep = (rng.random(6) > 0.4).astype(np.float64)
+    check_grad(lambda a: bc_loss(a, labels, keep), rng.uniform(-1, 1, (6, 3)))
+    a = rng.uniform(-1, 1, (6, 3))
+    expected = np.mean(((a - labels) ** 2).sum(axis=1) * keep)
+    assert float(bc_loss(Tensor(a), labels, keep).data) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("agent", ["hybrid", "ddpg"])
+def test_bc_loss_pulls_the_actor_to_the_labels(agent):
+    """Q-filter off and a large BC weight: a few actor steps bring either actor's actions
+    (the spiking one through STBP) towards the demonstrated ones."""
+    rng = np.random.default_rng(1)
+    actor = make_actor(agent, 10, 3, Protocol(actor_hidden=(32,)), rng)
+    cfg = DDPGConfig(critic_hidden=(16,), batch_size=8, warmup_steps=0, actor_lr=3e-3, policy_delay=1)
+    learner = DemoDDPG(actor, 10, 3, cfg, rng, demo_batch=16, bc_weight=100.0, q_filter=False)
+    obs = rng.uniform(-1, 1, (16, 10)).astype(np.float32)
+    labels = np.tile(np.array([0.5, -0.5, -1.0], np.float32), (16, 1))
+    for o, a in zip(obs, labels):
+        learner.add_demo(o, a, 0.0, o, False, a)
+        learner.buffer.add(o, a, 0.0, o, False)
+    before = np.abs(actor(obs).data - labels).mean()
+    for _ in range(30):
+        learner.update(*learner.buffer.sample(8, rng))
+    after = np.abs(actor(obs).data - labels).mean()
+    assert after < 0.7 * before and learner.bc_stats["kept"] == 1.0
+
+
+def test_q_filter_keeps_exactly_the_rows_where_the_demo_is_better():
+    rng = np.random.default_rng(2)
+    actor = make_actor("ddpg", 10, 3, Protocol(actor_hidden=(8,)), rng)
+    cfg = DDPGConfig(critic_hidden=(8,), batch_size=4, warmup_steps=0, policy_delay=1)
+    learner = DemoDDPG(actor, 10, 3, cfg, rng, demo_batch=8, bc_weight=1.0, q_filter=True)
+    obs = rng.uniform(-1, 1, (64, 10)).astype(np.float32)
+    labels = rng.uniform(-1, 1, (64, 3)).astype(np.float32)
+    critic = learner.critics[0]
+    expected = critic(obs, labels).data[:, 0] > critic(obs, actor(obs).data).data[:, 0]
+    assert 0 < expected.sum() < 64                 # both kinds of row occur
+    learner._demo_part = (0, labels)               # every row a demonstration
+    learner._actor_step(obs)
+    assert learner.bc_stats["kept"] == pytest.approx(expected.mean())
+    learner.q_filter = False
+    learner._actor_step(obs)
+    assert learner.bc_stats["kept"] == 1.0
+
+
+def small_protocol():
+    return Protocol(episodes_per_env=2, actor_hidden=(16,), select_every=4,
+                    ddpg=DDPGConfig(critic_hidden=(16,), batch_size=16, warmup_steps=30))
+
+
+def test_training_is_deterministic_and_restarts():
+    """Two trainings of one seed give the same weights; the trainer filled the demo
+    buffer from successful demonstrations and restarted along them."""
+    a, b = (train(TASK.name, "hybrid", 3, small_protocol()) for _ in range(2))
+    assert a["updates"] > 0 and len(a["curve"]["return"]) == 8
+    assert all(np.array_equal(a["final_actor"][k], b["final_actor"][k]) for k in a["final_actor"])
+    assert a["curve"] == b["curve"]
+    training = TASK.trainer(TASK, 3)
+    learner = training.learner(make_actor("ddpg", 10, 3, small_protocol(), np.random.default_rng(0)),
+                               10, 3, small_protocol().ddpg, np.random.default_rng(0), 4)
+    assert training.demo_success == 1.0 and len(learner.demo) > 0
+    starts = [training.start(TASK.train[0], k, 10) for k in range(40)]
+    assert 5 < sum("handover" in s for s in starts) < 35
+
+
+def test_no_levers_is_plain_ddpg():
+    training = replace(TASK.trainer, restart_prob=0.0, demo_episodes=0)(TASK, 0)
+    learner = training.learner(make_actor("ddpg", 10, 3, small_protocol(), np.random.default_rng(0)),
+                               10, 3, small_protocol().ddpg, np.random.default_rng(0), 4)
+    assert type(learner).__name__ == "DDPG" and training.start(TASK.train[0], 1, 10) == TASK.train[0]
+
+
+def test_evaluation_has_no_scripted_phase():
+    actor = make_actor("ddpg", 10, 3, small_protocol(), np.random.default_rng(0))
+    s = summarise(evaluate(TASK.name, actor, trials=1, configs=TASK.evaluation[:2]))
+    assert 0.0 <= s["success_mean"] <= 1.0 and len(s["per_env_success"]) == 2
