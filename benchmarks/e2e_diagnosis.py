@@ -1,0 +1,215 @@
+"""Why end_to_end fails, and what end_to_end_learned changes: instrument the training
+episodes of either (docs/tuning.md#end-to-end-diagnosis).
+
+    python benchmarks/e2e_diagnosis.py [--task end_to_end] [--agent hybrid] [--seeds 3-5] [--episodes 100] [--block 100]
+
+Trains with experiments.train on a copy of the task whose environment watches every
+step (the same random streams, so the same training). Per block of training episodes,
+pooled over seeds: the outcome shares, the nearest approach of the grasp point to the box
+centre (median and the share within 1 cm), the steps with the fingers open (half-opening
+> 27 mm) within 3 cm of the box, the steps in Eq. 6's grasp case (R_dis <= d_th), the
+steps holding the box (both contacts) and the episodes that held it, and each knock by
+its cause, read from the geometry at the step the box started to move:
+
+    tip above   a finger's lower end came down onto the box's top face
+    side        a finger beside the box struck it while the gantry moved
+    closing     the box between the fingers was pushed while they closed
+    palm        the palm (past the box's far side) pushed it
+    other       none of these
+
+Tuning seeds only (3-14): the report uses 0-2. end_to_end_learned's restarted episodes
+start where the demonstrator handed over.
+"""
+
+import os
+
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_name] = "1"
+
+import argparse                                                        # noqa: E402
+import json                                                            # noqa: E402
+import math                                                            # noqa: E402
+import subprocess                                                      # noqa: E402
+import sys                                                             # noqa: E402
+import time                                                            # noqa: E402
+from pathlib import Path                                               # noqa: E402
+
+import numpy as np                                                     # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from dataclasses import replace                                       # noqa: E402
+
+from snnrl.experiments import AGENTS, Protocol, ablation_protocol, train  # noqa: E402
+from snnrl.registry import register, unregister                        # noqa: E402
+from snnrl.tasks import TASKS                                          # noqa: E402
+from snnrl.world import BOX_SIZE, FINGER_ABOVE, FINGER_WIDTH, PAD_BELOW  # noqa: E402
+from tune import parse_seeds                                           # noqa: E402
+
+OPEN = 0.027           # m, half-opening that lets the box pass between the fingers
+NEAR = 0.03            # m, "within a few cm of the box"
+MOVED = 0.0005         # m, box displacement per step that counts as moving
+CAUSES = ("tip above", "side", "closing", "palm", "other")
+HALF = 0.5 * BOX_SIZE
+
+
+def knock_cause(before, after):
+    """The cause of a knock from the snapshots before and after the step the box began to
+    move in: where the gripper's shapes met the box at the end of that step."""
+    gx, gy = after["grasp"]
+    bx, by = after["box"]
+    lx, rx = after["left_x"], after["right_x"]
+    top, bottom = by + HALF, by - HALF
+    low_end = gy - PAD_BELOW                          # the fingers' lower ends
+    if gy + FINGER_ABOVE <= top + 0.006:              # the palm reaches the box
+        return "palm"
+    on_x = [lx - FINGER_WIDTH - 0.003 < bx + HALF and lx + 0.003 > bx - HALF,     # a finger's x span
+            rx - 0.003 < bx + HALF and rx + FINGER_WIDTH + 0.003 > bx - HALF]   # meets the box's
+    if any(on_x) and low_end >= top - 0.008 and before["grasp"][1] - PAD_BELOW >= top - 0.008:
+        return "tip above"                            # came down onto the top face
+    if any(on_x) and low_end < top:
+        if lx < bx < rx and after["opening"] < before["opening"] - 0.0003:
+            return "closing"                          # the box between closing fingers
+        return "side"                                 # a finger beside the box, gantry moving
+    return "other"
+
+
+class Watch:
+    """Per-episode statistics of one env's episodes (the training env: the one with most)."""
+
+    def __init__(self):
+        self.episodes = []
+        self.knocks = []          # the snapshots around each knock, for --dump
+
+    def snap(self, env):
+        w = env.world
+        return {"grasp": w.grasp_xy, "box": w.box_pose[:2], "left_x": w.left_xy[0],
+                "right_x": w.right_xy[0], "opening": w.opening, "holding": w.holding}
+
+    def start(self, env):
+        self.trace = [self.snap(env)]
+        self.stats = {"nearest": math.dist(self.trace[0]["grasp"], self.trace[0]["box"]),
+                      "open_near": 0, "grasp_case": 0, "holding": 0,
+                      "restarted": getattr(env, "demo_steps", 0) > 0}
+
+    def step(self, env, info):
+        s, st = self.snap(env), self.stats
+        self.trace.append(s)
+        r = math.dist(s["grasp"], s["box"])
+        st["nearest"] = min(st["nearest"], r)
+        st["open_near"] += s["opening"] > OPEN and r < NEAR
+        st["grasp_case"] += r <= env.rewards.d_th
+        st["holding"] += s["holding"]
+        if info["event"] is not None or info["success"]:
+            st["event"], st["success"] = info["event"], bool(info["success"])
+            st["cause"] = self.cause() if info["event"] == "collision" else None
+            self.episodes.append(st)
+
+    def cause(self):
+        """The knock's first moving step: walk back while the box moved step by step."""
+        k = len(self.trace) - 1
+        while k > 1 and math.dist(self.trace[k - 1]["box"], self.trace[k - 2]["box"]) > MOVED:
+            k -= 1
+        cause = knock_cause(self.trace[k - 1], self.trace[k])
+        self.knocks.append({"cause": cause, "onset": k, "trace": self.trace[max(0, k - 3):]})
+        return cause
+
+
+def table(episodes, block):
+    head = ("episodes | restarted | goal | knock | timeout | nearest median (cm) | nearest < 1 cm | "
+            "open steps near box | grasp-case steps | holding steps | episodes holding | "
+            + " | ".join(f"knock: {c}" for c in CAUSES))
+    lines = ["| " + head + " |", "|" + "---|" * (11 + len(CAUSES))]
+    n_blocks = max(len(e) for e in episodes) // block
+    for b in range(n_blocks):
+        rows = [ep for seed in episodes for ep in seed[b * block:(b + 1) * block]]
+        n = len(rows)
+        events = [r["event"] for r in rows]
+        knocks = [r["cause"] for r in rows if r["event"] == "collision"]
+        cells = [f"{b * block + 1}-{(b + 1) * block}", f"{np.mean([r['restarted'] for r in rows]):.2f}",
+                 f"{events.count('goal') / n:.2f}", f"{events.count('collision') / n:.2f}",
+                 f"{events.count('timeout') / n:.2f}",
+                 f"{100 * np.median([r['nearest'] for r in rows]):.1f}",
+                 f"{np.mean([r['nearest'] < 0.01 for r in rows]):.2f}",
+                 f"{np.mean([r['open_near'] for r in rows]):.1f}",
+                 f"{np.mean([r['grasp_case'] for r in rows]):.2f}",
+                 f"{np.mean([r['holding'] for r in rows]):.2f}",
+                 f"{np.mean([r['holding'] > 0 for r in rows]):.2f}"]
+        cells += [str(knocks.count(c)) for c in CAUSES]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def watched(name):
+    """A copy of task `name` whose training env (the one made with a seed: experiments.train
+    seeds it, checks and demonstrations do not) reports every step to a Watch."""
+    base = TASKS[name]
+
+    class Watched(base.env):
+        task = f"{name}:watched"
+
+        def __init__(self, rewards, seed=None, max_episode_steps=None):
+            super().__init__(rewards, seed, max_episode_steps)
+            self.watch, self.resetting = None, False
+            if seed is not None:
+                self.watch = Watch()
+                WATCHES.append(self.watch)
+
+        def reset(self, seed=None, options=None):
+            self.resetting = True         # a restart's demonstrator steps are not watched
+            out = super().reset(seed, options)
+            self.resetting = False
+            if self.watch:
+                self.watch.start(self)
+            return out
+
+        def step(self, action):
+            out = super().step(action)
+            if self.watch and not self.resetting:
+                self.watch.step(self, out[4])
+            return out
+
+    return register(replace(base, name=Watched.task, env=Watched, generalise=False, generalisation=(),
+                            table=None, row=None, views=False, figures=()))
+
+
+WATCHES = []
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", choices=["end_to_end", "end_to_end_learned"], default="end_to_end")
+    parser.add_argument("--agent", choices=list(AGENTS), default="hybrid")
+    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("3-5"))
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per training environment")
+    parser.add_argument("--block", type=int, default=100, help="episodes per table row")
+    parser.add_argument("--dump", type=Path, help="write every knock's snapshots here (JSON)")
+    args = parser.parse_args(argv)
+    if min(args.seeds) < 3:
+        parser.error("seeds 0-2 are the reported ones: tune on 3 and up")
+    task = watched(args.task)         # before the Protocol, which reads the declared tasks
+    protocol = ablation_protocol(Protocol(), {"episodes_per_env": args.episodes})
+    commit = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True, text=True,
+                            cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    print(f"{args.task}, {args.agent}, seeds {args.seeds}, {args.episodes} episodes per environment; "
+          f"{time.strftime('%Y-%m-%d')}, {commit}", flush=True)
+    episodes, knocks = [], []
+    for seed in args.seeds:
+        WATCHES.clear()
+        result = train(task.name, args.agent, seed, protocol)
+        (watch,) = WATCHES                                        # the training env's
+        episodes.append(watch.episodes)
+        knocks += [{"seed": seed, **k} for k in watch.knocks]
+        if args.dump:
+            args.dump.write_text(json.dumps(knocks, default=float))
+        print(f"seed {seed}: {result['wall_s']:.0f} s, best check {result['best_check']:.2f} at "
+              f"episode {result['best_episode']}, {result['env_steps']} steps", flush=True)
+        print(table([watch.episodes], args.block), flush=True)
+    unregister(task.name)
+    print(f"\nall seeds ({', '.join(map(str, args.seeds))}), per block of {args.block} episodes:")
+    print(table(episodes, args.block))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
