@@ -125,8 +125,9 @@ class Scheme:
     """std of the Gaussian noise on the demonstrator's executed actions (DART)"""
     demo_batch: int = 32
     """demonstration transitions joined to every update's batch"""
-    bc_weight: float = 1.0
-    """weight of the Q-filtered behaviour-cloning loss (0: the demonstrations feed the critic only)"""
+    bc_weight: float = 10.0
+    """weight of the Q-filtered behaviour-cloning loss (0: the demonstrations feed the critic
+    only); 10 from tuning seeds (docs/tuning.md#learned-end-to-end)"""
     q_filter: bool = True
     """keep the BC loss only where Q(s, a_demo) > Q(s, mu(s))"""
 
