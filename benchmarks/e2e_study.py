@@ -53,6 +53,16 @@ def declare(name, changes):
                             generalise=False, generalisation=(), views=False, figures=(), table=None, row=None))
 
 
+def keyed(job_key):
+    """tune.job_key with the task's scheme and env settings in: a changed default is a new job."""
+    def key(task, agent, seed, protocol, rewards, trials, sets):
+        declared = TASKS[task]
+        extra = {"rewards": rewards, "scheme": repr(declared.trainer),
+                 "env": {"shaping": repr(declared.env.shaping), "observation": declared.env.observation}}
+        return job_key(task, agent, seed, protocol, extra, trials, sets)
+    return key
+
+
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--lever" not in argv:
@@ -65,6 +75,7 @@ def main(argv=None):
     if changes:
         name = f"{BASE}:{lever if lever in LEVERS else json.dumps(changes, sort_keys=True)}"
         declare(name, changes)
+    tune.job_key = keyed(tune.job_key)
     if "--jobs" not in argv:
         argv += ["--jobs", "1"]
     tune.main(["--variant", "{}", "--task", name] + argv)
