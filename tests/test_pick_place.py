@@ -185,3 +185,27 @@ def test_evaluation_has_no_scripted_phase():
     actor = make_actor("ddpg", 10, 3, small_protocol(), np.random.default_rng(0))
     s = summarise(evaluate(TASK.name, actor, trials=1, configs=TASK.evaluation[:2]))
     assert 0.0 <= s["success_mean"] <= 1.0 and len(s["per_env_success"]) == 2
+
+
+def run_script(script, *args):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run([sys.executable, str(root / "benchmarks" / script), *args], capture_output=True,
+                          text=True, cwd=root, env=env, timeout=300)
+
+
+def test_diagnosis_and_study_run(tmp_path):
+    done = run_script("e2e_diagnosis.py", "--task", "end_to_end_learned", "--agent", "ddpg", "--seeds", "3",
+                      "--episodes", "1", "--block", "4")
+    assert done.returncode == 0, done.stderr[-2000:]
+    row = [line for line in done.stdout.splitlines() if line.startswith("| 1-4 |")][-1].split("|")
+    assert abs(float(row[3]) + float(row[4]) + float(row[5]) - 1.0) < 0.011   # goal, knock, timeout shares
+    assert run_script("e2e_diagnosis.py", "--seeds", "0").returncode != 0        # a reported seed
+    done = run_script("e2e_study.py", "--lever", "no-bc", "--agent", "ddpg", "--seeds", "3", "--quick",
+                      "--episodes", "1", "--trials", "1", "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "end_to_end_learned:no-bc" in done.stdout and "| 3 |" in done.stdout
