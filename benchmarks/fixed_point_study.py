@@ -9,7 +9,7 @@ Not a timing. On tuning seeds and the validation sets of docs/tuning.md ("How tu
 measured": 30 configurations from seed 777, each box 5 cm or more from every training and
 evaluation box, 5 jittered trials each), never the reported seeds 0-2 or the evaluation
 environments. Each (task, seed) loads `<models>/<task>-hybrid-seed<s>.npz`, a training
-checkpoint (snnrl.records.save_training), and trains and saves it first if it is missing
+checkpoint (snnrl.run.formats.save_training), and trains and saves it first if it is missing
 (the default Protocol: minutes per training). Its best-check actor is evaluated in float,
 then quantised at each bit width and scale (`fixed_point.quantise(..., compare=True)`) and
 evaluated on the same trials (the same evaluation seed): success, execution time, the
@@ -38,10 +38,9 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from tune import QUICK, parse_seeds, validation_configs     # noqa: E402
 from snnrl import fixed_point as fx                          # noqa: E402
-from snnrl.energy import chip_energy                         # noqa: E402
-from snnrl.experiments import (Protocol, SpikeTally, ablation_protocol, actor_from_checkpoint,  # noqa: E402
-                               evaluate, summarise, train)
-from snnrl.records import save_training                     # noqa: E402
+from snnrl.results.energy import chip_energy                 # noqa: E402
+from snnrl.experiments import Protocol, SpikeTally, ablation_protocol, evaluate, summarise, train  # noqa: E402
+from snnrl.run.formats import actor_from_checkpoint, save_training                           # noqa: E402
 
 TOLERANCE = 0.02     # a bit width that loses more success than this gets the remedy (--tolerance)
 
@@ -75,7 +74,7 @@ def measure(task, actor, configs, trials, seed):
             "mismatch": mismatch["overall"], "mismatch_layers": mismatch["per_layer"],
             "loihi_nJ": energy["energy_loihi_J"] * 1e9,
             "loihi_bias_axons_nJ": energy["energy_loihi_bias_axons_J"] * 1e9,
-            "sops": energy["sops"], "saturations": actor.saturations if integer else 0,
+            "sops": energy["sops"], "saturations": actor.total_saturations if integer else 0,
             "seconds": time.perf_counter() - start}
 
 

@@ -194,7 +194,7 @@ class IntegerActor:
             self.decoder_bias = actor.decoder_bias.data.copy()
         self.layer_sizes = (2 * self.obs_dim,) + self.hidden + (self.act_dim * self.population,)
         self.mismatch = MismatchTally() if compare else None
-        self.last_spikes, self.saturations = [], 0
+        self.last_spikes, self.saturations, self.total_saturations = [], 0, 0
 
     def encode(self, obs):
         """The float actor's encoder (the same spike trains; Bernoulli draws its generator)."""
@@ -212,6 +212,7 @@ class IntegerActor:
             x = x.astype(self.dtype, copy=False)
             recorded.append(x)
             self.saturations += clipped
+        self.total_saturations += self.saturations
         self.last_spikes = recorded
         if self.mismatch is not None:
             self.source.run(spikes)
@@ -304,6 +305,10 @@ class MismatchTally:
             self.decisions = [x + y for x, y in zip(self.decisions, decisions)]
             self.float_spikes = [x + y for x, y in zip(self.float_spikes, fired)]
 
+    def counts(self):
+        """The sums as a JSON-able dict (an evaluation record's extra; pool_mismatch adds them)."""
+        return {"differ": self.differ, "decisions": self.decisions, "float_spikes": self.float_spikes}
+
     def summary(self):
         """{"per_layer": fraction of decisions that differ, per hidden / output layer,
         "overall": the same over all of them, "per_float_spike": mismatches / float spikes}."""
@@ -312,6 +317,32 @@ class MismatchTally:
         return {"per_layer": [d / max(1, n) for d, n in zip(self.differ, self.decisions)],
                 "overall": sum(self.differ) / max(1, sum(self.decisions)),
                 "per_float_spike": sum(self.differ) / max(1, sum(self.float_spikes))}
+
+
+def pool_mismatch(counts):
+    """MismatchTally.summary() of several tallies' counts() pooled (seeds, or the two actors
+    of a chained evaluation): the sums added, then divided."""
+    tally = MismatchTally()
+    for c in counts:
+        if c["differ"] is None:
+            continue
+        if tally.differ is None:
+            tally.differ, tally.decisions, tally.float_spikes = (list(c[k]) for k in
+                                                                 ("differ", "decisions", "float_spikes"))
+        else:
+            for key in ("differ", "decisions", "float_spikes"):
+                setattr(tally, key, [x + y for x, y in zip(getattr(tally, key), c[key])])
+    return tally.summary()
+
+
+def evaluation_extra(integer_actor):
+    """What an evaluation of an IntegerActor made with compare=True adds to its record's
+    extra (JSON-able): the precision, the mismatch counts, the states' saturations."""
+    if integer_actor.mismatch is None:
+        raise ValueError("evaluation_extra needs an IntegerActor made with quantise(..., compare=True)")
+    return {"bits": integer_actor.bits, "scale": integer_actor.scale, "frac_bits": integer_actor.frac_bits,
+            "percentile": integer_actor.percentile, "mismatch": integer_actor.mismatch.counts(),
+            "saturations": integer_actor.total_saturations, "bias_sops": integer_actor.bias_sops()}
 
 
 def spike_mismatch(actor, integer_actor, obs):
@@ -346,10 +377,10 @@ def finetune(actor, task, bits, rounds=8, trials=4, steps=50, batch=256, lr=1e-4
     drawn from all kept) on the squared action error, the forward on the weights snapped to
     the grid and the gradient applied to the float weights as if the rounding were the
     identity. Returns the float copy: quantise() it with the same settings."""
-    from snnrl.configs import TRAIN_CONFIGS, jitter           # the protocol's, imported late:
-    from snnrl.experiments import rollout                     # fixed_point stays below them
-    from snnrl.optim import Adam
-    from snnrl.tasks import make_env
+    from snnrl.experiments import rollout                     # the protocol's, imported late:
+    from snnrl.optim import Adam                              # fixed_point stays below them
+    from snnrl.placements import jitter
+    from snnrl.tasks import TASKS, make_env
 
     rng = np.random.default_rng(rng)
     student = copy.deepcopy(actor)
@@ -366,7 +397,7 @@ def finetune(actor, task, bits, rounds=8, trials=4, steps=50, batch=256, lr=1e-4
             return self.q(obs)
 
     for _ in range(rounds):
-        options = [jitter(c, rng) for c in TRAIN_CONFIGS[task] for _ in range(trials)]
+        options = [jitter(c, rng) for c in TASKS[task].train for _ in range(trials)]
         rollout([make_env(task) for _ in options],
                 Recorder(quantise(student, bits, scale, percentile, frac_bits)), options)
         states = np.concatenate(seen)

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from snnrl import fixed_point as fx
-from snnrl.configs import EVAL_CONFIGS
 from snnrl.experiments import DDPGConfig, Protocol, SpikeTally, evaluate, load_actor, summarise, train
 from snnrl.lif import ENCODINGS, V_TH, SpikingActor, lif_forward
+from snnrl.tasks import TASKS
 
 
 # ---- each operation, by hand --------------------------------------------------------------
@@ -149,6 +149,11 @@ def test_mismatch_counts_decisions_of_the_hidden_and_output_layers():
     tally.add(ours, ours)
     s = tally.summary()
     assert s["per_layer"] == [2 / 12, 1 / 4] and s["overall"] == 3 / 16 and s["per_float_spike"] == 3 / 6
+    other = fx.MismatchTally()
+    other.add(theirs, ours)
+    pooled = fx.pool_mismatch([tally.counts(), other.counts(), fx.MismatchTally().counts()])
+    assert pooled["per_layer"] == [4 / 18, 2 / 6] and pooled["overall"] == 6 / 24
+    assert pooled["per_float_spike"] == 6 / (6 + 4)     # the second tally's "float" side fired 4
 
 
 def test_refusals():
@@ -190,7 +195,7 @@ def visited(actor, steps=40):
         def __call__(self, obs):
             seen.append(np.array(obs))
             return actor(obs)
-    evaluate("reach", Recorder(), trials=2, configs=EVAL_CONFIGS["reach"][:2])
+    evaluate("reach", Recorder(), trials=2, configs=TASKS["reach"].evaluation[:2])
     return np.concatenate(seen)[:steps * 4]
 
 
@@ -207,12 +212,16 @@ def test_a_trained_actor_snapped_to_the_grid_fires_as_its_integer_actor(trained)
 def test_the_integer_actor_plugs_into_evaluate_and_the_tally(trained):
     q = fx.quantise(trained, 8, compare=True)
     tally = SpikeTally()
-    results = evaluate("reach", q, trials=2, configs=EVAL_CONFIGS["reach"][:2], tally=tally)
+    results = evaluate("reach", q, trials=2, configs=TASKS["reach"].evaluation[:2], tally=tally)
     assert 0.0 <= summarise(results)["success_mean"] <= 1.0
     per_action = tally.per_action()
     assert [len(c) for c in per_action] == list(q.layer_sizes) and tally.actions > 0
     m = q.mismatch.summary()
     assert len(m["per_layer"]) == len(q.layers) and 0.0 <= m["overall"] < 0.5
+    extra = fx.evaluation_extra(q)
+    assert fx.pool_mismatch([extra["mismatch"]]) == m and extra["bits"] == 8 and extra["saturations"] == 0
+    with pytest.raises(ValueError, match="compare=True"):
+        fx.evaluation_extra(fx.quantise(trained, 8))
     assert q.saturations == 0 and q.bias_sops() == q.timesteps * sum(
         l.bias_axons * len(l.bias) for l in q.layers)
 

@@ -21,7 +21,7 @@ from snnrl import neuromorphic as nm
 from snnrl.experiments import DDPGConfig, Protocol, train
 from snnrl.files import UnreadableFile
 from snnrl.lif import CURRENT_DECAY, ENCODINGS, V_TH, VOLTAGE_DECAY, SpikingActor, lif_forward
-from snnrl.run.formats import save_training
+from snnrl.run.formats import actor_from_checkpoint, save_training
 
 ROOT = Path(__file__).resolve().parents[1]
 ORACLE_INSTALL = 'pip install -e ".[oracle]" && pip install --no-deps norse==1.1.0'
@@ -500,7 +500,6 @@ def test_snntorch_and_norse_step_spike_for_spike_with_the_integer_actor(oracles,
 
 
 def test_a_checkpoint_exported_at_8_bits_runs_as_the_integer_actor_in_both(oracles, checkpoints, tmp_path):
-    from snnrl.experiments import actor_from_checkpoint
     out = tmp_path / "reach-hybrid-seed0-8bit.nir"
     done = subprocess.run([sys.executable, "-m", "snnrl.neuromorphic", str(checkpoints["hybrid"]), str(out),
                            "--readout", "--bits", "8"], capture_output=True, text=True, cwd=ROOT, timeout=120)
