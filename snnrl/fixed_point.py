@@ -105,10 +105,23 @@ def round_half_away(x):
     return (np.sign(x) * np.floor(np.abs(x) + 0.5)).astype(np.int64)
 
 
+def decay_fraction(d):
+    """(m, k) with (4096 - d) / 4096 = m / 2^k in lowest terms (2048: (1, 1); 1024: (3, 2))."""
+    m, k = DECAY_ONE - d, DECAY_BITS
+    while m and m % 2 == 0:
+        m, k = m // 2, k - 1
+    return m, k
+
+
 def decay(x, d):
-    """x (4096 - d) / 4096 rounded toward zero: sign(p) (|p| >> 12) (Lava's Loihi model)."""
-    p = np.asarray(x, np.int64) * (DECAY_ONE - d)
-    return np.where(p >= 0, p >> DECAY_BITS, -((-p) >> DECAY_BITS))
+    """x (4096 - d) / 4096 rounded toward zero: sign(p) (|p| >> 12) (Lava's Loihi model),
+    computed as p = x m in lowest terms, and (p + 2^k - 1) >> k for p < 0: the arithmetic
+    shift floors, and the added 2^k - 1 turns the floor of a negative p into truncation."""
+    m, k = decay_fraction(d)
+    x = np.asarray(x)
+    x = x.astype(np.int64) if x.dtype.kind != "i" else x
+    p = x * m if m != 1 else x
+    return (p + ((p >> (8 * p.itemsize - 1)) & ((1 << k) - 1))) >> k
 
 
 def wrap(x, bits=STATE_BITS):
@@ -137,22 +150,32 @@ def layer_scale(weight, bits, scale="pow2", percentile=100.0):
 
 def lif_integer(current, threshold):
     """Spikes [T, B, n] (0/1 float32) of integer LIF neurons driven by integer inputs
-    I_t [T, B, n] in state units; also the number of wrapped or saturated states."""
+    I_t [T, B, n] in state units; also the number of wrapped or saturated states. Below
+    2^23 / 8 no state can reach 24 bits (|c| < 2 max |I|, |v| < 4 max |c|): then the checks
+    are skipped and the states are int32, else int64 with the wrap and the saturation."""
+    top = int(np.abs(current).max(initial=0))
+    m = max(decay_fraction(DU)[0], decay_fraction(DV)[0])
+    inside = 8 * top < (1 << (STATE_BITS - 1)) - 1 and 8 * top * m < 1 << 31
+    current = current.astype(np.int32 if inside else np.int64, copy=False)
     spikes = np.zeros(current.shape, np.float32)
-    c = np.zeros(current.shape[1:], np.int64)
+    c = np.zeros(current.shape[1:], current.dtype)
     v = np.zeros_like(c)
     fired = np.zeros(current.shape[1:], bool)
     clipped = 0
     for t in range(current.shape[0]):
         c = decay(c, DU) + current[t]                  # c_t = c_{t-1} / 2 + I_t
-        wrapped = wrap(c)
-        clipped += int(np.count_nonzero(wrapped != c))
-        c = wrapped
-        v = np.where(fired, 0, decay(v, DV)) + c       # v_t = 3/4 v_{t-1} (1 - o_{t-1}) + c_t
-        held = saturate(v)
-        clipped += int(np.count_nonzero(held != v))
-        v = held
-        fired = v > threshold                          # o_t = v_t > theta, strict
+        if not inside:
+            wrapped = wrap(c)
+            clipped += int(np.count_nonzero(wrapped != c))
+            c = wrapped
+        v = decay(v, DV)                               # v_t = 3/4 v_{t-1} (1 - o_{t-1}) + c_t
+        v[fired] = 0
+        v += c
+        if not inside:
+            held = saturate(v)
+            clipped += int(np.count_nonzero(held != v))
+            v = held
+        np.greater(v, threshold, out=fired)            # o_t = v_t > theta, strict
         spikes[t] = fired
     return spikes, clipped
 
@@ -167,13 +190,22 @@ class IntegerLayer:
     def __init__(self, weight, bias, scale, threshold, bits, bias_axons):
         self.weight, self.bias, self.scale = weight, bias, scale
         self.threshold, self.bits, self.bias_axons = threshold, bits, bias_axons
-        self.weight_f64 = weight.astype(np.float64)    # the products as BLAS: exact below 2^53
+        # (o w + q) << F by BLAS in float, exact while every sum is below 2^24 (float32, as at
+        # 8 bits) or 2^53 (float64); << F is a multiply by 2^F, exact in float
+        reach = weight.shape[0] * int(np.abs(weight).max(initial=0)) + int(np.abs(bias).max(initial=0))
+        self.float_type = np.float32 if reach < 1 << 24 else np.float64
+        self.weight_float, self.bias_float = weight.astype(self.float_type), bias.astype(self.float_type)
+        self.reach = reach
 
     def inputs(self, spikes, frac_bits):
         """I_t = (o_t w + q) << F for spikes [T, B, n_in]: integers in state units."""
         T, B = spikes.shape[:2]
-        total = (spikes.reshape(T * B, -1).astype(np.float64) @ self.weight_f64).reshape(T, B, -1)
-        return (total.astype(np.int64) + self.bias) << frac_bits
+        flat = spikes.reshape(T * B, -1).astype(self.float_type, copy=False)
+        total = flat @ self.weight_float
+        total += self.bias_float
+        total *= 2.0 ** frac_bits
+        wide = self.reach << frac_bits >= 1 << 31
+        return total.astype(np.int64 if wide else np.int32).reshape(T, B, -1)
 
 
 class IntegerActor:
@@ -181,7 +213,8 @@ class IntegerActor:
     experiments.rollout, evaluate and SpikeTally use: __call__(obs) -> Tensor of actions,
     encode, run, spike_counts(), last_spikes (per layer, input first, [T, B, n]).
     `compare=True` also runs the float actor on the same input spikes at every call and
-    adds the spike mismatches to `mismatch` (a MismatchTally)."""
+    adds the spike mismatches to `mismatch` (a MismatchTally), and sums its own spikes per
+    neuron over the actions it takes (`spike_sums`, `actions`; evaluation_extra)."""
 
     def __init__(self, actor, layers, bits, frac_bits, scale, percentile, compare=False):
         self.source, self.layers, self.bits, self.frac_bits = actor, layers, bits, frac_bits
@@ -195,6 +228,7 @@ class IntegerActor:
         self.layer_sizes = (2 * self.obs_dim,) + self.hidden + (self.act_dim * self.population,)
         self.mismatch = MismatchTally() if compare else None
         self.last_spikes, self.saturations, self.total_saturations = [], 0, 0
+        self.spike_sums, self.actions = [np.zeros(n, np.int64) for n in self.layer_sizes], 0
 
     def encode(self, obs):
         """The float actor's encoder (the same spike trains; Bernoulli draws its generator)."""
@@ -217,6 +251,9 @@ class IntegerActor:
         if self.mismatch is not None:
             self.source.run(spikes)
             self.mismatch.add(self.source.last_spikes, recorded)
+            self.spike_sums = [total + s.sum(axis=(0, 1), dtype=np.int64)
+                               for total, s in zip(self.spike_sums, recorded)]
+            self.actions += spikes.shape[1]
         return Tensor(self.decode(x))
 
     def decode(self, spikes):
@@ -337,12 +374,14 @@ def pool_mismatch(counts):
 
 def evaluation_extra(integer_actor):
     """What an evaluation of an IntegerActor made with compare=True adds to its record's
-    extra (JSON-able): the precision, the mismatch counts, the states' saturations."""
-    if integer_actor.mismatch is None:
+    extra (JSON-able): the precision, the mismatch counts, the states' saturations, the
+    actions taken and the spikes per neuron per action (input first), the bias axons' ops."""
+    q = integer_actor
+    if q.mismatch is None:
         raise ValueError("evaluation_extra needs an IntegerActor made with quantise(..., compare=True)")
-    return {"bits": integer_actor.bits, "scale": integer_actor.scale, "frac_bits": integer_actor.frac_bits,
-            "percentile": integer_actor.percentile, "mismatch": integer_actor.mismatch.counts(),
-            "saturations": integer_actor.total_saturations, "bias_sops": integer_actor.bias_sops()}
+    return {"bits": q.bits, "scale": q.scale, "frac_bits": q.frac_bits, "percentile": q.percentile,
+            "mismatch": q.mismatch.counts(), "saturations": q.total_saturations, "bias_sops": q.bias_sops(),
+            "actions": q.actions, "spikes_per_action": [(s / max(1, q.actions)).tolist() for s in q.spike_sums]}
 
 
 def spike_mismatch(actor, integer_actor, obs):

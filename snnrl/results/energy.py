@@ -119,6 +119,22 @@ def chip_energy(layer_sizes, timesteps, spike_counts, readout_macs=0, bias_sops=
     return out
 
 
+def pooled_chip_energy(evaluations, timesteps, population_readout):
+    """chip_energy() per action over several evaluations (seeds, the two actors of a chain),
+    weighted by their actions: each {"spikes_per_action": per layer, input first, "actions",
+    and "bias_sops" for an integer actor}; None without actions."""
+    totals, actions = {}, 0
+    for e in evaluations:
+        sizes = tuple(len(c) for c in e["spikes_per_action"])
+        figures = chip_energy(sizes, timesteps, [np.asarray(c)[None, :] for c in e["spikes_per_action"]],
+                              sizes[-1] if population_readout else 0, e.get("bias_sops", 0.0))
+        for key in ("sops", "bias_sops", "neuron_updates", "energy_45nm_J", "energy_loihi_J",
+                    "energy_loihi_bias_axons_J"):
+            totals[key] = totals.get(key, 0.0) + figures[key] * e["actions"]
+        actions += e["actions"]
+    return {k: v / actions for k, v in totals.items()} if actions else None
+
+
 def sram_table(hybrid, ddpg):
     """The three accountings of with_sram()'s two figures: J per action and ratios hybrid / DDPG
     (arithmetic at 45 nm; arithmetic and SRAM reads at 45 nm; the spiking actor on Loihi

@@ -11,7 +11,8 @@ import numpy as np
 from snnrl.experiments import AGENTS, COMPARISONS, summarise
 from snnrl.placements import is_low_start
 from snnrl.results import stats
-from snnrl.results.energy import deep_energy, spiking_energy
+from snnrl.fixed_point import pool_mismatch
+from snnrl.results.energy import deep_energy, pooled_chip_energy, spiking_energy, sram_table, with_sram
 from snnrl.files import write_atomic
 from snnrl.tasks import TASKS, make_env
 
@@ -116,7 +117,62 @@ def energy_metrics(runs, protocol, task="reach"):
     if not (figures.get(c.treatment) and figures.get(c.baseline)):
         return None
     ratio = figures[c.treatment]["energy_45nm_J"] / figures[c.baseline]["energy_45nm_J"]
-    return {**{name: f for name, f in figures.items() if f}, "ratio_45nm": ratio}
+    h, d = figures[c.treatment], figures[c.baseline]
+    if AGENTS[c.treatment].kind == "spiking" and AGENTS[c.baseline].kind == "mlp":   # + SRAM reads, verdict
+        n_out = len(runs[(task, c.treatment)][0]["extra"]["spikes_per_action"][-1])
+        spiking = (2 * env.obs_dim,) + tuple(protocol.actor_hidden) + (n_out,)
+        deep = (env.obs_dim,) + tuple(protocol.actor_hidden) + (env.act_dim,)
+        accounting = sram_table(with_sram(h, spiking), with_sram(d, deep))
+    else:
+        accounting = None
+    return {**{name: f for name, f in figures.items() if f}, "ratio_45nm": ratio,
+            **({"accounting": accounting} if accounting else {})}
+
+
+def precision_entry(seed_runs, key, float_runs):
+    """One bit width of the fixed-point table (design §15): success and time with their
+    intervals, the difference from the float actor paired by seed and environment, the
+    spike mismatch pooled over seeds (and a chain's actors), saturations, energy per action."""
+    records = [r["records"] for r in seed_runs]
+    cells, s = stats.scores(records), summarise(merge_seeds(records))
+    actors = [a for r in seed_runs for a in r["extra"]["integer_actors"]]
+    mismatch = pool_mismatch([a["mismatch"] for a in actors])
+    entry = {k: s[k] for k in ("success_mean", "success_std", "time_mean", "time_std")}
+    entry.update({"seed_success": [summarise(r)["success_mean"] for r in records],
+                  "success_ci": stats.success_interval(cells, stats.generator(*key, "success")),
+                  "time_ci": stats.time_interval(*stats.time_cells(records), stats.generator(*key, "time")),
+                  "spike_mismatch": mismatch["overall"], "spike_mismatch_per_layer": mismatch["per_layer"],
+                  "saturations": int(sum(a["saturations"] for a in actors))})
+    if float_runs and len(float_runs) == len(seed_runs):
+        difference = cells - stats.scores([r["records"] for r in float_runs])    # paired (seed, env)
+        entry["difference"] = float(difference.mean())
+        entry["difference_ci"] = stats.success_interval(difference, stats.generator(*key, "difference"))
+    return entry
+
+
+def fixed_point_metrics(runs, rows, metrics, protocol, agent="hybrid"):
+    """{("fixed_point", task, label, seed): run} -> {task: {"float": the evaluation's entry,
+    "<bits>": precision_entry}}; energy per action from the spike counts, pooled by actions."""
+    out = {}
+    population = protocol.decoding == "population"
+    for task in TASKS:
+        floats = rows.get((task, agent), [])
+        widths = sorted({r["extra"]["bits"] for k, r in runs.items() if k[1] == task}, reverse=True)
+        if not widths:
+            continue
+        entry = {k: v for k, v in metrics.get(task, {}).get(agent, {}).items()
+                 if k in ("success_mean", "success_std", "success_ci", "time_mean", "time_std", "time_ci",
+                          "seed_success")}
+        spikes = [r["extra"] for r in floats if r["extra"].get("spikes_per_action")]
+        out[task] = {"float": {**entry, "spike_mismatch": 0.0,
+                               "energy": pooled_chip_energy(spikes, protocol.timesteps, population)}}
+        for bits in widths:
+            seed_runs = [r for k, r in sorted(runs.items(), key=lambda item: item[0][-1])
+                         if k[1] == task and r["extra"]["bits"] == bits]
+            out[task][str(bits)] = {**precision_entry(seed_runs, ("fixed_point", task, bits), floats),
+                                    "energy": pooled_chip_energy([a for r in seed_runs for a in r["extra"]["integer_actors"]],
+                                                                 protocol.timesteps, population)}
+    return out
 
 
 def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None):

@@ -189,15 +189,6 @@ def generalisation_section(metrics):
     return lines
 
 
-def results_tables(metrics):
-    """The paper-format tables with intervals, the comparison and the generalisation, as Markdown."""
-    lines = []
-    for task in (name for name, task in TASKS.items() if task.table is None):
-        if any(key in metrics for key, *_ in table_rows(task)):
-            lines += task_table(metrics, task)
-    return "\n".join(lines + comparison_section(metrics) + generalisation_section(metrics))
-
-
 def ablations_section(metrics):
     rows = ["| task | variant | agent | changes | success | time (s) | per seed |",
             "|---|---|---|---|---|---|---|"]
@@ -238,7 +229,80 @@ def energy_section(metrics):
         f"| energy, Loihi (23.6 pJ/SOP, 81 pJ/neuron update) | {h['energy_loihi_J'] * 1e9:.2f} nJ | – |",
         "",
         f"Mean firing rate per layer, input first: {rates}. Ratio {t.short} / {b.short} on the 45 nm "
-        f"figures: {e['ratio_45nm']:.3f}.", ""])
+        f"figures: {e['ratio_45nm']:.3f}.", "", *accounting_text(e.get("accounting"))])
+
+
+def accounting_text(a):
+    """The three accountings of snnrl.results.energy.sram_table and its verdict."""
+    if not a:
+        return []
+    names = {"arithmetic_45nm": "45 nm, arithmetic only", "arithmetic_sram_45nm": "45 nm, arithmetic + "
+             "weight reads from SRAM", "loihi_vs_45nm_sram": "spiking on Loihi, deep at 45 nm with reads"}
+    return ["| accounting, nJ per action | spiking actor | deep actor | ratio |", "|---|---|---|---|",
+            *[f"| {words} | {a[k]['hybrid_J'] * 1e9:,.2f} | {a[k]['ddpg_J'] * 1e9:,.2f} | {a[k]['ratio']:.2f} |"
+              for k, words in names.items()],
+            "", "The 45 nm figures count arithmetic alone (Horowitz 2014); the SRAM row adds one 32-bit "
+            "weight read per synaptic op or MAC from the smallest SRAM that holds the actor; Loihi's "
+            "figures (Davies et al. 2018) are measured on the chip, memory and routing included. "
+            + a["verdict"], ""]
+
+
+def fixed_point_section(metrics):
+    """The table "At the chip's precision": the hybrid actors in integers (design §15)."""
+    fixed = metrics.get("fixed_point")
+    if not fixed:
+        return []
+    lines = ["**At the chip's precision: the hybrid actors in integer arithmetic (design §15)**", "",
+             "| task | weights | success | − float | time (s) | spike mismatch | Loihi nJ/action |",
+             "|---|---|---|---|---|---|---|"]
+    for task, widths in fixed.items():
+        for width, e in widths.items():
+            energy = e.get("energy")
+            nj = "–" if not energy else f"{energy['energy_loihi_J'] * 1e9:,.0f}" + (
+                f" (+ bias axons {energy['energy_loihi_bias_axons_J'] * 1e9:,.0f})" if energy["bias_sops"] else "")
+            diff = f"{e['difference']:+.3f} {ci(e.get('difference_ci'), 3, sign=True)}".strip() \
+                if "difference" in e else "–"
+            time = "–" if e.get("time_mean") is None else f"{e['time_mean']:.2f} {ci(e.get('time_ci'))}".strip()
+            lines.append(f"| {task} | {'float32' if width == 'float' else width + ' bits'} | "
+                         f"{e.get('success_mean', float('nan')):.3f} {ci(e.get('success_ci'))}".rstrip()
+                         + f" | {diff} | {time} | "
+                         f"{e['spike_mismatch']:.4f} | {nj} |")
+    lines += ["", "Each bit width quantises the best-check actors' weights and biases per layer to that "
+              "many bits on a power-of-two scale (Loihi's weight exponent), states in 24-bit integers with "
+              "6 bits below a weight unit (Loihi's), decays as 12-bit fractions rounded toward zero; the "
+              "same evaluation environments and trials, noise-free. − float: success minus the float "
+              "actor's, paired by seed and environment. Spike mismatch: the fraction of hidden and output "
+              "spike decisions that differ from the float actor's fed the same input spikes, on the states "
+              "the integer actor visits. Loihi nJ/action: 23.6 pJ per synaptic op and 81 pJ per neuron "
+              "update from the actor's own spikes; the bias axons add what a chip spends to feed our bias "
+              "as always-on inputs (–: the chained evaluation keeps no spike counts of the float actors).",
+              "", precision_sentence(fixed), ""]
+    return lines
+
+
+def precision_sentence(fixed, bits="8", within=0.01):
+    """What the intervals of the difference from float say at `bits`, per task."""
+    def reading(e):
+        lo_hi, text = e.get("difference_ci"), f"{e['difference']:+.3f} {ci(e.get('difference_ci'), 3, True)}"
+        if lo_hi is None:
+            return f"{e['difference']:+.3f} (one seed: no interval)"
+        if -within <= lo_hi[0] and lo_hi[1] <= within:
+            return f"within {within} of float ({text})"
+        side = "below" if lo_hi[1] < 0 else "above" if lo_hi[0] > 0 else "not told apart from"
+        return f"{side} float ({text}), not shown within {within}"
+    parts = [f"{task} {reading(w[bits])}" for task, w in fixed.items() if "difference" in w.get(bits, {})]
+    return f"At {bits} bits, success minus float: " + "; ".join(parts) + "." if parts else ""
+
+
+def results_tables(metrics):
+    """The paper-format tables with intervals, the comparison, the generalisation and the
+    fixed-point table, as Markdown."""
+    lines = []
+    for task in (name for name, task in TASKS.items() if task.table is None):
+        if any(key in metrics for key, *_ in table_rows(task)):
+            lines += task_table(metrics, task)
+    return "\n".join(lines + comparison_section(metrics) + generalisation_section(metrics)
+                     + fixed_point_section(metrics))
 
 
 def training_section(metrics):

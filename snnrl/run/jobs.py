@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from snnrl import fixed_point as fx
 from snnrl.experiments import SpikeTally, agent_of, evaluate, evaluate_chained, load_actor, summarise, train
 from snnrl.placements import GENERALISATION_SEED
 from snnrl.files import UnreadableFile
@@ -76,6 +77,29 @@ def generalisation_work(task, agent, seed, protocol, label, result, log=say):
     log(f"[{task} {label} seed {seed}] generalisation: success {summarise(records)['success_mean']:.3f} "
         f"on {len(records)} configurations")
     return records, key
+
+
+def fixed_point_work(task, agent, seed, protocol, bits, parts, log=say):
+    """The best-check actor(s) of (agent, seed) in integers at `bits` (fixed_point.quantise,
+    Loihi's F), on the evaluation's environments and trials, noise-free; the float actor
+    beside each on the same input spikes for the mismatch (design §15)."""
+    rng = np.random.default_rng(seed)
+    chain = task_of(task).chain
+    actors = [fx.quantise(load_actor(part, agent, r["best_actor"], protocol, rng), bits, compare=True)
+              for part, r in zip(chain or (task,), parts)]
+    key = fixed_point_key(protocol, task, bits, parts)
+    records = (evaluate_chained(*actors, key["trials"], seed, task=task) if chain else
+               evaluate(task, actors[0], key["trials"], seed))
+    extra = {**key, "integer_actors": [fx.evaluation_extra(a) for a in actors]}
+    log(f"[{task} {agent} {bits} bits seed {seed}] evaluated: success {summarise(records)['success_mean']:.3f}")
+    return records, extra
+
+
+def fixed_point_key(protocol, task, bits, parts):
+    """What a fixed-point record must match: the trials, the precision, every actor."""
+    trials = protocol.chained_trials if task_of(task).chain else protocol.eval_trials[task]
+    return {"trials": trials, "bits": bits, "frac_bits": fx.LOIHI_FRAC_BITS, "scale": "pow2",
+            "actors": [digest(result["best_actor"]) for result in parts]}
 
 
 def evaluation_key(trials, result):
@@ -166,6 +190,19 @@ def generalisation_job(out_dir, task, agent, seed, protocol, label=None):
         ("generalisation", task, label, seed), job_path(out_dir, "evals", "generalisation", task, label, seed),
         generalisation_work, lambda r: (task, agent, seed, protocol, label, r[train_name]),
         lambda r: generalisation_key(protocol, r[train_name]), (train_name,), "generalisation evaluations")
+
+
+FIXED_POINT_TASKS, FIXED_POINT_BITS = ("reach", "transfer", "chained"), (8, 6, 4)
+
+
+def fixed_point_job(out_dir, task, agent, seed, protocol, bits):
+    """The evaluation of (agent, seed)'s best checkpoint(s) of task at `bits`-bit integers."""
+    label = f"{agent}-{bits}bit"
+    deps = tuple(("train", part, agent, seed) for part in task_of(task).chain or (task,))
+    return records_job(
+        ("fixed_point", task, label, seed), job_path(out_dir, "evals", "fixed_point", task, label, seed),
+        fixed_point_work, lambda r: (task, agent, seed, protocol, bits, [r[d] for d in deps]),
+        lambda r: fixed_point_key(protocol, task, bits, [r[d] for d in deps]), deps, "fixed-point evaluations")
 
 
 # ---- running them -----------------------------------------------------------------------

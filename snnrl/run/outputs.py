@@ -154,6 +154,9 @@ def write_outputs(options, protocol, out, seeds, runs, redone, speed, started, l
     metrics = M.build_metrics(rows, protocol, config, time.time() - started, speed, generalisation)
     if ablations:
         metrics["ablations"] = M.ablation_metrics(ablations, ABLATIONS)
+    fixed = {k: r for k, r in runs.items() if k[0] == "fixed_point"}
+    if fixed:
+        metrics["fixed_point"] = M.fixed_point_metrics(fixed, rows, metrics, protocol)
     if redone:
         metrics["redone"] = redone
     metrics["nir"] = nir_files

@@ -138,7 +138,7 @@ def training_variants(options, protocol):
 
 def job_list(options, protocol, out, seeds):
     """The run's jobs: trainings, then what needs them: evaluations, the generalisation
-    evaluations, the chained evaluations."""
+    evaluations, the chained evaluations, the fixed-point evaluations."""
     only, agents = options.tasks, options.agent_names
     variants = training_variants(options, protocol)
     trainings = [J.training_job(out, t, a, s, p, label) for t, a, label, p in variants for s in seeds]
@@ -148,7 +148,9 @@ def job_list(options, protocol, out, seeds):
                       if TASKS[t].generalise and t in only for a in agents for s in seeds]
     chained = [J.evaluation_job(out, c, a, s, protocol) for c in only if TASKS[c].chain
                for a in agents for s in seeds]
-    return trainings + evaluations + generalisation + chained
+    fixed = [J.fixed_point_job(out, t, "hybrid", s, protocol, bits) for t in J.FIXED_POINT_TASKS
+             if t in only and "hybrid" in agents for bits in J.FIXED_POINT_BITS for s in seeds]
+    return trainings + evaluations + generalisation + chained + fixed
 
 
 def collect(results):
