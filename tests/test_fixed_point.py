@@ -237,3 +237,97 @@ def test_finetune_steps_the_float_weights_through_the_grid(trained):
     snapped = fx.snap(tuned, 4)[0][0]
     assert not np.array_equal(tuned.layers[0].weight.data, snapped)
     assert isinstance(fx.quantise(tuned, 4), fx.IntegerActor)
+
+
+# ---- the operations' fast paths against their definitions ---------------------------------
+
+def test_the_decay_is_sign_times_the_shifted_magnitude_in_int32_and_int64():
+    """decay() against its definition sign(p) (|p| >> 12), p = x (4096 - d), for any 12-bit d."""
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.integers(-2 ** 23, 2 ** 23, 5000), np.arange(-40, 41)])
+    for d in (0, 1, 1024, 2048, 3000, 4095, 4096):
+        p = x * (4096 - d)
+        expected = np.sign(p) * (np.abs(p) >> 12)
+        assert np.array_equal(fx.decay(x, d), expected), d
+        if d in (fx.DU, fx.DV):                    # the int32 path of lif_integer
+            assert np.array_equal(fx.decay(x.astype(np.int32), d), expected), d
+    assert fx.decay_fraction(fx.DU) == (1, 1) and fx.decay_fraction(fx.DV) == (3, 2)
+
+
+def test_a_layers_input_by_hand():
+    """w = [[3, -2], [1, 5]], q = [1, -7], F = 6. Spikes (1, 0): (3 + 1) 64 = 256 and
+    (-2 - 7) 64 = -576; spikes (1, 1): (3 + 1 + 1) 64 = 320 and (-2 + 5 - 7) 64 = -256."""
+    layer = fx.IntegerLayer(np.array([[3, -2], [1, 5]]), np.array([1, -7]), 0.125, 100, 4, 1)
+    spikes = np.array([[[1, 0]], [[1, 1]]], np.float32)
+    assert layer.inputs(spikes, 6).tolist() == [[[256, -576]], [[320, -256]]]
+    assert layer.inputs(spikes, 6).dtype == np.int32 and layer.float_type == np.float32
+
+
+def test_near_24_bits_the_checked_path_gives_what_the_unchecked_one_would():
+    """Inputs just below the bound take the int32 path, just above it the int64 path with the
+    wrap and the saturation checks; where nothing saturates both give the same spikes."""
+    rng = np.random.default_rng(1)
+    top = ((1 << 23) - 1) // 8
+    for scale in (top, top + 1000):
+        current = rng.integers(-scale, scale + 1, (5, 16, 8))
+        current[0, 0, 0] = scale                    # the largest input decides the path
+        spikes, clipped = fx.lif_integer(current, 100)
+        reference = np.zeros_like(spikes)
+        c = v = np.zeros((16, 8), np.int64)
+        fired = np.zeros((16, 8), bool)
+        for t in range(5):                          # the equations of the module docstring
+            c = fx.decay(c, fx.DU) + current[t]
+            v = np.where(fired, 0, fx.decay(v, fx.DV)) + c
+            fired = v > 100
+            reference[t] = fired
+        assert clipped == 0 and np.array_equal(spikes, reference)
+
+
+# ---- a quick run's checkpoints, and what the run measures ---------------------------------
+
+def hybrid_checkpoints(folder):
+    from snnrl.run.formats import actor_from_checkpoint
+    paths = sorted((folder / "checkpoints").glob("*-hybrid-seed0.npz"))
+    assert {p.name.split("-")[0] for p in paths} >= {"reach", "transfer"}
+    return {p.name.split("-")[0]: actor_from_checkpoint(p, "best", rng=0)[0] for p in paths}
+
+
+def test_a_quick_runs_checkpoints_on_the_grid_fire_as_their_integer_actors(tiny_run):
+    """Every trained task's hybrid checkpoint of a quick run, snapped to the 8, 6 and 4-bit grids:
+    the float actor and the integer actor give the same spikes and actions, bit for bit."""
+    for task, actor in hybrid_checkpoints(tiny_run[0]).items():
+        for bits in (8, 6, 4):
+            q = fx.quantise(actor, bits, frac_bits=fx.exact_frac_bits(actor.timesteps))
+            snapped = q.dequantised()
+            obs = np.random.default_rng(bits).uniform(-1, 1, (256, actor.obs_dim)).astype(np.float32)
+            spikes = snapped.encode(obs)
+            assert snapped.run(spikes).data.tobytes() == q.run(spikes).data.tobytes(), (task, bits)
+            assert same_spikes(snapped, q) and sum(int(s.sum()) for s in q.last_spikes[1:]) > 0
+
+
+def test_the_runs_fixed_point_table_is_what_an_evaluation_of_the_integer_actor_gives(tiny_run):
+    import json
+    from snnrl.run.formats import actor_from_checkpoint
+    out = tiny_run[0]
+    metrics = json.loads((out / "metrics.json").read_text())
+    fixed = metrics["fixed_point"]
+    assert list(fixed) == ["reach", "transfer", "chained"]
+    for task, widths in fixed.items():
+        assert list(widths) == ["float", "8", "6", "4"]
+        assert widths["float"]["success_mean"] == metrics[task]["hybrid"]["success_mean"]
+        for e in widths.values():
+            assert {"success_mean", "success_ci", "time_mean", "spike_mismatch"} <= set(e)
+        for bits in ("8", "6", "4"):
+            e = widths[bits]
+            assert 0.0 < e["spike_mismatch"] < 0.5 and e["saturations"] == 0
+            assert e["energy"]["bias_sops"] > 0 and e["energy"]["energy_loihi_bias_axons_J"] > \
+                e["energy"]["energy_loihi_J"] > 0
+        assert fixed[task]["4"]["spike_mismatch"] > fixed[task]["8"]["spike_mismatch"]
+    # the 8-bit reach row, evaluated again here: the same success and mismatch
+    actor, header = actor_from_checkpoint(out / "checkpoints" / "reach-hybrid-seed0.npz", "best", rng=0)
+    q = fx.quantise(actor, 8, compare=True)
+    records = evaluate("reach", q, metrics["config"]["protocol"]["eval_trials"]["reach"], 0)
+    assert summarise(records)["success_mean"] == fixed["reach"]["8"]["success_mean"]
+    assert q.mismatch.summary()["overall"] == fixed["reach"]["8"]["spike_mismatch"]
+    report = (out / "REPORT.md").read_text()
+    assert "At the chip's precision" in report and "| reach | 8 bits |" in report
