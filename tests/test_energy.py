@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from snnrl.results.energy import (chip_energy, deep_energy, energy_table, sram_access_energy, sram_table,
-                                  spiking_energy, verdict, weight_memory_bytes, with_sram)
+from snnrl.results.energy import (chip_energy, deep_energy, energy_table, pooled_chip_energy, sram_access_energy,
+                                  sram_table, spiking_energy, verdict, weight_memory_bytes, with_sram)
 from snnrl.fixed_point import quantise
 from snnrl.lif import SpikingActor
 
@@ -97,3 +97,30 @@ def test_chip_energy_of_the_integer_actor():
     assert e["sops"] == base["sops"] == (4 + 2) * 8 + q.last_spikes[1].sum() * 2
     assert q.bias_sops() == 4 * (8 + 2)                    # one always-on axon per layer here
     assert e["energy_loihi_bias_axons_J"] == pytest.approx(base["energy_loihi_J"] + 40 * 23.6e-12)
+
+
+def test_pooled_chip_energy_weights_each_evaluation_by_its_actions():
+    """Two evaluations of sizes (2, 3, 1), T = 2: 12 SOPs per action over 3 actions, and
+    (2 x 3 + 0 x 1) = 6 SOPs over 1 action with 8 bias SOPs: (12 x 3 + 6) / 4 = 10.5 SOPs."""
+    a = {"spikes_per_action": [[1, 2], [0, 1, 2], [1]], "actions": 3}
+    b = {"spikes_per_action": [[2, 0], [0, 0, 0], [0]], "actions": 1, "bias_sops": 8.0}
+    e = pooled_chip_energy([a, b], 2, population_readout=False)
+    assert e["sops"] == pytest.approx(10.5) and e["bias_sops"] == pytest.approx(2.0)
+    assert e["neuron_updates"] == 8
+    assert e["energy_loihi_J"] == pytest.approx(10.5 * 23.6e-12 + 8 * 81e-12)
+    assert e["energy_loihi_bias_axons_J"] == pytest.approx(e["energy_loihi_J"] + 2.0 * 23.6e-12)
+    readout = pooled_chip_energy([a], 2, population_readout=True)   # one MAC per output neuron
+    assert readout["energy_45nm_J"] == pytest.approx(12 * 0.9e-12 + 1 * 4.6e-12)
+    assert pooled_chip_energy([], 2, False) is None
+
+
+def test_a_runs_energy_gives_the_three_accountings_and_the_report_its_verdict(tiny_run):
+    import json
+    metrics = json.loads((tiny_run[0] / "metrics.json").read_text())
+    e = metrics["energy"]
+    a = e["accounting"]
+    assert a["arithmetic_45nm"]["hybrid_J"] == e["hybrid"]["energy_45nm_J"]
+    assert a["arithmetic_45nm"]["ddpg_J"] == e["ddpg"]["energy_45nm_J"]
+    assert a["loihi_vs_45nm_sram"]["hybrid_J"] == e["hybrid"]["energy_loihi_J"]
+    assert a["arithmetic_sram_45nm"]["hybrid_J"] > a["arithmetic_45nm"]["hybrid_J"]
+    assert a["verdict"] in (tiny_run[0] / "REPORT.md").read_text()
