@@ -1,4 +1,5 @@
-"""The spiking actor at a chip's precision: integer weights, integer states, integer decays.
+"""The spiking actor at a chip's precision: integer weights, integer states, integer decays
+(design §15).
 
 Chips are not float. Loihi (Davies et al., IEEE Micro 2018) stores a synaptic weight as an
 8-bit mantissa with an exponent shared by a core, keeps the current u and the voltage v as
