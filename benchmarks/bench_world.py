@@ -1,5 +1,5 @@
 """Control steps per second of each task with random actions (the target:
-at least 5,000 on one core, design §8), beside bare pymunk substeps of the same scene.
+at least 5,000 on one core), beside bare pymunk substeps of the same scene.
 
     python benchmarks/bench_world.py [--steps N]
 """

@@ -1,4 +1,4 @@
-"""Tests of the figures (snnrl/plots.py): every figure is written, atomically, from
+"""Tests of the figures (snnrl/results/figures.py): every figure is written, atomically, from
 synthetic records, including degenerate ones; the heat map counts what it is given."""
 
 import numpy as np

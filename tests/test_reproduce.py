@@ -1,4 +1,4 @@
-"""Smoke test of reproduce.py (CleanRL's tests/test_mujoco.py style): the whole pipeline
+"""Smoke test of reproduce.py (in the style of CleanRL's end-to-end tests): the whole pipeline
 on tiny budgets, its outputs and their layout, determinism, resuming, and bad flags."""
 
 import functools
