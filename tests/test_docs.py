@@ -109,3 +109,14 @@ def test_the_checks_catch_what_they_are_for():
     assert not FORBIDDEN["work labelled by an internal number"].search("an issue of scale")
     assert slug("Full default run") == "full-default-run"
     assert slug("2.4 The reach goal (Algorithm 1)") == "24-the-reach-goal-algorithm-1"
+
+
+def test_readme_lists_every_module():
+    """README's Files names every module of the package, in its folder (design §11)."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    files = readme.split("## Files", 1)[1]
+    modules = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "snnrl").rglob("*.py")
+                     if p.name != "__init__.py" or p.parent.name == "snnrl")   # not the folders' empty ones
+    assert len(modules) > 20
+    missing = [m for m in modules if m not in files]
+    assert not missing, "modules README's Files does not list: " + ", ".join(missing)
