@@ -48,6 +48,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import floor  # noqa: E402  (benchmarks/floor.py: the products of an update)
 
 from snnrl import ddpg, env, experiments, lif, optim
+from snnrl import checkpoints  # noqa: E402
 from snnrl.run import formats as records  # noqa: E402
 from snnrl.blas import single_thread  # noqa: E402
 from snnrl.tasks import TASKS, trained_tasks  # noqa: E402
@@ -149,7 +150,7 @@ def trained_actor(results_dir, task, agent, fallback):
     """The seed-0 best actor of a run's checkpoint folder, or `fallback`'s weights."""
     if results_dir:
         path = job_path(results_dir, "checkpoints", task, agent, 0)
-        return records.actor_from_checkpoint(path, "best", np.random.default_rng(0))[0]
+        return checkpoints.actor_from_checkpoint(path, "best", np.random.default_rng(0))[0]
     return experiments.load_actor(task, agent, fallback["best_actor"], Protocol(), np.random.default_rng(0))
 
 
@@ -175,7 +176,7 @@ def file_seconds(result, task, trials=None):
         * len(TASKS[task].evaluation)
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
-        records.save_training(Path(folder) / "t.npz", result, Protocol())
+        checkpoints.save_training(Path(folder) / "t.npz", result, Protocol())
         middle = time.perf_counter()
         records.save_records(Path(folder) / "e.npz", evals)
         return middle - start, time.perf_counter() - middle

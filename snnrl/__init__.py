@@ -30,8 +30,8 @@ _API = {   # name: (module, attribute)
     "train": ("snnrl.experiments", "train"),
     "evaluate": ("snnrl.experiments", "evaluate"),
     "summarise": ("snnrl.experiments", "summarise"),
-    "save": ("snnrl.run.formats", "save_training"),
-    "load": ("snnrl.run.formats", "actor_from_checkpoint"),
+    "save": ("snnrl.checkpoints", "save_training"),
+    "load": ("snnrl.checkpoints", "actor_from_checkpoint"),
     "Options": ("snnrl.run.plan", "Options"),
     "reproduce": ("snnrl.run.plan", "run"),
 }

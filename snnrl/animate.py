@@ -17,7 +17,7 @@ from pathlib import Path
 from snnrl.results.animation import MAX_FRAMES, frame_step, save_gif, view_options
 from snnrl.results.episode import outcome, record_episode
 from snnrl.results.raster import fig_spikes
-from snnrl.run.formats import actor_from_checkpoint
+from snnrl.checkpoints import actor_from_checkpoint
 from snnrl.tasks import TASKS, task_of
 
 

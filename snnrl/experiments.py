@@ -129,7 +129,7 @@ class Protocol:
     @classmethod
     def from_settings(cls, settings, task):
         """The Protocol a training of task was made under, from its checkpoint's header
-        (run.formats.training_settings: no evaluation fields, update_every of task alone)."""
+        (checkpoints.training_settings: no evaluation fields, update_every of task alone)."""
         d = dict(settings)
         d["update_every"] = {task: d["update_every"]}
         d["actor_hidden"] = tuple(d["actor_hidden"])

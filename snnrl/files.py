@@ -9,7 +9,7 @@
   into one error, `UnreadableFile`, that names the path and what is wrong with it.
 
 An snnrl .npz holds named float/int/bool arrays and one "header": a JSON string whose
-"format" names its kind ("snnrl.training", "snnrl.run.formats", "snnrl.agent", ...).
+"format" names its kind ("snnrl.training", "snnrl.records").
 """
 
 import io

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snnrl.run.formats import actor_from_checkpoint
+from snnrl.checkpoints import actor_from_checkpoint
 from snnrl.files import UnreadableFile, write_atomic
 from snnrl.fixed_point import IntegerActor, exact_frac_bits, quantise
 from snnrl.lif import CURRENT_DECAY, DECODINGS, ENCODINGS, V_TH, VOLTAGE_DECAY, SpikingActor

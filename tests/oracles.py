@@ -94,7 +94,7 @@ def main(checkpoint, exported):
     """The file that `python -m snnrl.neuromorphic CHECKPOINT EXPORTED` wrote, in both
     frameworks, against the checkpoint's best actor in snnrl, on observations it meets."""
     from snnrl import neuromorphic
-    from snnrl.run.formats import actor_from_checkpoint
+    from snnrl.checkpoints import actor_from_checkpoint
 
     actor, header = actor_from_checkpoint(checkpoint, "best", rng=0)
     graph = neuromorphic.read(exported)

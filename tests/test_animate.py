@@ -20,7 +20,7 @@ from snnrl.experiments import Protocol, make_actor, snapshot
 from snnrl.files import write_atomic
 from snnrl.lif import SpikingActor
 from snnrl.results.raster import fig_spikes, spike_figure
-from snnrl.run.formats import save_training
+from snnrl.checkpoints import save_training
 from snnrl.scene import BOX_COLOUR
 from snnrl.tasks import make_env
 

@@ -126,7 +126,7 @@ def test_a_full_runs_checkpoint_survives_a_quick_run_into_the_same_folder(clean_
     """Nothing finished is written over: a checkpoint made under the full run's settings is
     kept aside byte for byte by a --quick run into its folder, which trains its own."""
     from snnrl.experiments import Protocol
-    from snnrl.run.formats import read_training, save_training
+    from snnrl.checkpoints import read_training, save_training
     out, metrics = clean_run
     copy_run(out, tmp_path)
     target = tmp_path / "checkpoints" / "reach-hybrid-seed0.npz"

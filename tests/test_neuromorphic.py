@@ -21,7 +21,7 @@ from snnrl import neuromorphic as nm
 from snnrl.experiments import DDPGConfig, Protocol, train
 from snnrl.files import UnreadableFile
 from snnrl.lif import CURRENT_DECAY, ENCODINGS, V_TH, VOLTAGE_DECAY, SpikingActor, lif_forward
-from snnrl.run.formats import save_training
+from snnrl.checkpoints import save_training
 
 ROOT = Path(__file__).resolve().parents[1]
 ORACLE_INSTALL = 'pip install -e ".[oracle]" && pip install --no-deps norse==1.1.0'
@@ -359,7 +359,7 @@ def checkpoints(tmp_path_factory):
 
 
 def test_the_command_line_exports_a_checkpoint(nir, checkpoints, tmp_path):
-    from snnrl.run.formats import actor_from_checkpoint
+    from snnrl.checkpoints import actor_from_checkpoint
     out = tmp_path / "reach.nir"
     done = subprocess.run([sys.executable, "-m", "snnrl.neuromorphic", str(checkpoints["hybrid"]), str(out),
                            "--which", "final"], capture_output=True, text=True, cwd=ROOT, timeout=120)
@@ -387,7 +387,7 @@ def test_bad_arguments_exit_with_status_2_and_a_clear_message(nir, checkpoints, 
 
 
 def test_export_checkpoints_writes_every_hybrid_best_checkpoint(nir, checkpoints, tmp_path):
-    from snnrl.run.formats import actor_from_checkpoint
+    from snnrl.checkpoints import actor_from_checkpoint
     written = nm.export_checkpoints([checkpoints["ddpg"], checkpoints["hybrid"]], tmp_path)
     assert written == [tmp_path / "nir" / "reach-hybrid-seed0.nir"]
     g = nm.read(written[0])
@@ -466,7 +466,7 @@ def test_norse_needs_our_dt(oracles, tmp_path):
 
 
 def test_a_trained_checkpoint_exported_by_the_command_line_runs_the_same_in_both(oracles, checkpoints, tmp_path):
-    from snnrl.run.formats import actor_from_checkpoint
+    from snnrl.checkpoints import actor_from_checkpoint
     out = tmp_path / "reach-hybrid-seed0.nir"
     done = subprocess.run([sys.executable, "-m", "snnrl.neuromorphic", str(checkpoints["hybrid"]), str(out),
                            "--readout"], capture_output=True, text=True, cwd=ROOT, timeout=120)

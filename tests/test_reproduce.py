@@ -90,7 +90,7 @@ def test_training_settings_ignore_what_does_not_shape_the_training():
 
     from snnrl.ddpg import DDPGConfig
     from snnrl.experiments import Protocol
-    from snnrl.run.formats import training_settings
+    from snnrl.checkpoints import training_settings
     base = Protocol()
     other_eval = replace(base, eval_trials={"reach": 3, "transfer": 3, "end_to_end": 3},
                          update_every={"reach": 1, "transfer": 1, "end_to_end": 32})
@@ -121,7 +121,7 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
 
     from snnrl.tasks import TASKS
     from snnrl.experiments import Protocol
-    from snnrl.run.formats import load_training, save_training
+    from snnrl.checkpoints import load_training, save_training
     state = {"w": np.zeros(2, np.float32)}
     paths = {}
     for task in ("reach", "transfer"):

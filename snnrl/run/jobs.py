@@ -21,8 +21,8 @@ import numpy as np
 from snnrl.experiments import SpikeTally, agent_of, evaluate, evaluate_chained, load_actor, summarise, train
 from snnrl.placements import GENERALISATION_SEED
 from snnrl.files import UnreadableFile
-from snnrl.run.formats import (OtherSettings, as_json, digest, load_records, load_training, save_records,
-                               save_training)
+from snnrl.checkpoints import OtherSettings, as_json, load_training, save_training
+from snnrl.run.formats import digest, load_records, save_records
 from snnrl.run.log import progress_printer, say
 from snnrl.tasks import task_of
 

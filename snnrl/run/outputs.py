@@ -19,7 +19,7 @@ from snnrl.results.episode import record_episode
 from snnrl.results.raster import fig_spikes
 from snnrl import blas
 from snnrl.files import write_atomic
-from snnrl.run.formats import actor_from_checkpoint
+from snnrl.checkpoints import actor_from_checkpoint
 from snnrl.run.jobs import job_path
 from snnrl.tasks import TASKS, env_settings, trained_tasks
 
