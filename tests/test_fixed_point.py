@@ -286,7 +286,7 @@ def test_near_24_bits_the_checked_path_gives_what_the_unchecked_one_would():
 # ---- a quick run's checkpoints, and what the run measures ---------------------------------
 
 def hybrid_checkpoints(folder):
-    from snnrl.run.formats import actor_from_checkpoint
+    from snnrl.checkpoints import actor_from_checkpoint
     paths = sorted((folder / "checkpoints").glob("*-hybrid-seed0.npz"))
     assert {p.name.split("-")[0] for p in paths} >= {"reach", "transfer"}
     return {p.name.split("-")[0]: actor_from_checkpoint(p, "best", rng=0)[0] for p in paths}
@@ -307,7 +307,7 @@ def test_a_quick_runs_checkpoints_on_the_grid_fire_as_their_integer_actors(tiny_
 
 def test_the_runs_fixed_point_table_is_what_an_evaluation_of_the_integer_actor_gives(tiny_run):
     import json
-    from snnrl.run.formats import actor_from_checkpoint
+    from snnrl.checkpoints import actor_from_checkpoint
     out = tiny_run[0]
     metrics = json.loads((out / "metrics.json").read_text())
     fixed = metrics["fixed_point"]
