@@ -7,7 +7,7 @@
 agent trained on every trained task asked for (or needed by a chained one), the paper's
 algorithm (plain DDPG) beside the default on the tasks declared `plain`, the ablations if
 asked; then what needs the trainings: evaluations, generalisation evaluations, chained
-evaluations. `run` takes the output folder's lock, measures the machine's speed, runs the
+evaluations, the hybrid actors at 8, 6 and 4 bits (design §15). `run` takes the output folder's lock, measures the machine's speed, runs the
 jobs on the executor (snnrl.run.executors) and writes the outputs (snnrl.run.outputs).
 
     plan (Options -> jobs) -> run_jobs (jobs -> executor -> files under out/) -> outputs
