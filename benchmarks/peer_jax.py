@@ -329,7 +329,7 @@ def main():
     parser.add_argument("--check-updates", type=int, default=4, help="updates of the update check")
     parser.add_argument("--agents", default="ddpg,hybrid")
     args = parser.parse_args()
-    from reproduce import machine_speed
+    from snnrl.run.plan import machine_speed
     print(f"jax {jax.__version__} ({jax.default_backend()}), optax {optax.__version__}; "
           f"XLA_FLAGS={os.environ['XLA_FLAGS']!r}")
     print(f"S = {machine_speed():,.0f} reach control steps/s on one core (reproduce.machine_speed); "

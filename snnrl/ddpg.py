@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from snnrl.autograd import Tensor, no_grad
-from snnrl.nets import MLP
+from snnrl.autograd import Tensor, no_grad, op
+from snnrl.nets import MLP, relu_mlp_backward, relu_mlp_forward
 from snnrl.optim import Adam, flatten
 from snnrl.validate import at_least, check_fields, fraction, positive_int, whole, widths
 
@@ -120,6 +120,73 @@ class ReplayBuffer:
         return self.size
 
 
+# ---- the losses (§3, Eq. 1), composed from autograd primitives: the reference ----------
+
+def td_loss_composed(critic, obs, act, target):
+    """The critic's squared TD error ((Q(s, a) - y)^2).mean() for the Tensor y [B, 1]."""
+    return ((critic(obs, act) - target) ** 2).mean()
+
+
+def actor_loss_composed(critic, obs, action, z=None, penalty=0.0):
+    """L = -Q(s, a).mean() (Eq. 1) for the actor's action Tensor a, plus penalty * mean(z^2)
+    on its pre-activation z. Differentiates the critic's parameters too (unless their
+    requires_grad is off, as DDPG's composed step had it)."""
+    loss = -critic(obs, action).mean()
+    if penalty > 0 and z is not None:
+        loss = loss + penalty * (z * z).mean()
+    return loss
+
+
+# ---- the same, fused for speed ----------------------------------------------------------
+# One op of the graph each, on a critic MLP (ReLU, so nets.relu_mlp's forward and backward),
+# instead of a node per step above (concat, the MLP, sub, power, sum, mul, neg, add, ...):
+# each line does what the composed node does, on the same operands in the same order, so
+# the tests find the same bits.
+
+def td_loss(critic, obs, act, target):
+    """Fused op: td_loss_composed(); its parents are the critic's parameters. (A critic
+    other than a ReLU MLP: the composed loss.)"""
+    if not getattr(critic, "fused", False):
+        return td_loss_composed(critic, obs, act, target)
+    params = critic.parameters()
+    hidden, q = relu_mlp_forward(np.concatenate([obs, act], axis=-1), params)
+    d = q - target.data                                  # Q(s, a) - y
+    inv_count = np.asarray(1.0 / d.size, d.dtype)        # mean() = sum() * (1 / count)
+    loss = np.asarray((d ** 2.0).sum()) * inv_count
+
+    def vjp(g):
+        g_sum = np.broadcast_to(g * inv_count, d.shape)  # d mean / d (Q - y)^2
+        g_q = g_sum * 2.0 * d ** 1.0                     # d (Q - y)^2 / dQ = 2 (Q - y), power's form
+        return relu_mlp_backward(g_q, hidden, params, [p.requires_grad for p in params], False)[1]
+    return op(loss, params, vjp)
+
+
+def actor_loss(critic, obs, action, z=None, penalty=0.0):
+    """Fused op: actor_loss_composed() with the critic a constant; its parents are the
+    action and, with the penalty, z. Added in the composed graph's order: the penalty's
+    gradient reaches z before the action's (through z's own op, e.g. tanh) is added to it."""
+    if not getattr(critic, "fused", False):
+        return actor_loss_composed(critic, obs, action, z, penalty)
+    params = critic.parameters()
+    hidden, q = relu_mlp_forward(np.concatenate([obs, action.data], axis=-1), params)
+    inv_q = np.asarray(1.0 / q.size, q.dtype)
+    loss = -(np.asarray(q.sum()) * inv_q)                 # -Q(s, a).mean()
+    penalised = penalty > 0 and z is not None
+    if penalised:
+        weight, inv_z = np.asarray(penalty, z.dtype), np.asarray(1.0 / z.data.size, z.dtype)
+        loss = loss + weight * (np.asarray((z.data * z.data).sum()) * inv_z)
+
+    def vjp(g):
+        g_q = np.broadcast_to(-g * inv_q, q.shape)           # d (-mean Q) / dQ
+        dx = relu_mlp_backward(g_q, hidden, params, [False] * len(params), True)[0]
+        g_action = dx[:, obs.shape[-1]:]                     # concat's split: the action's columns
+        if not penalised:
+            return (g_action,)
+        g_zz = np.broadcast_to(g * weight * inv_z, z.shape)  # d penalty / d (z z)
+        return g_action, g_zz * z.data + g_zz * z.data       # z z: one term per factor
+    return op(loss, (action, z) if penalised else (action,), vjp)
+
+
 def soft_update(target, source, tau):
     """theta' <- tau theta + (1 - tau) theta' (Lillicrap et al. 2015, Algorithm 1), in place,
     on two networks' flat parameter buffers of the same layout (optim.flatten)."""
@@ -128,6 +195,8 @@ def soft_update(target, source, tau):
 
 
 def _set_requires_grad(params, flag):
+    """Switch the gradient of `params` on or off (a composed actor loss holds the critic
+    constant this way; subclasses that compose their own loss use it too)."""
     for p in params:
         p.requires_grad = flag
 
@@ -221,7 +290,7 @@ class DDPG:
         losses = {}
         for k, (critic, opt) in enumerate(zip(self.critics, self.critic_opts)):
             opt.zero_grad()
-            loss = ((critic(obs, act) - target) ** 2).mean()    # squared TD error (§3)
+            loss = td_loss(critic, obs, act, target)    # squared TD error (§3)
             loss.backward()
             opt.step()
             losses[f"critic{k}"] = float(loss.data)
@@ -235,16 +304,15 @@ class DDPG:
     def _actor_step(self, obs):
         """L = -Q(s, mu(s)) (Eq. 1), plus preact_penalty * mean(z^2) on the actor's
         pre-activation z: the pre-tanh output of a deep actor or of a population readout;
-        for rate decoding, the output neurons' mean voltage minus V_th (lif.SpikingActor)."""
-        cfg = self.config
+        for rate decoding, the output neurons' mean voltage minus V_th (lif.SpikingActor).
+        The critic is a constant here (actor_loss() fused; composed, its gradient is off)."""
         critic_params = self.critics[0].parameters()
-        _set_requires_grad(critic_params, False)   # the critic is a constant here
+        _set_requires_grad(critic_params, False)
         try:
             self.actor_opt.zero_grad()
-            loss = -self.critics[0](obs, self.actor(obs)).mean()   # L = -Q (Eq. 1)
+            action = self.actor(obs)
             z = getattr(self.actor, "preactivation", None)
-            if cfg.preact_penalty > 0 and z is not None:
-                loss = loss + cfg.preact_penalty * (z * z).mean()
+            loss = actor_loss(self.critics[0], obs, action, z, self.config.preact_penalty)
             loss.backward()
             self.actor_opt.step()
         finally:

@@ -116,29 +116,42 @@ def relu_mlp(x, params):
     Each line does what the composed network's node does (the same numpy call on the same
     operands), so both give the same bits; what is saved is the graph's nodes and arrays.
     """
+    hidden, out = relu_mlp_forward(x.data, params)
+
+    def vjp(g):
+        dx, grads = relu_mlp_backward(g, hidden, params, [p.requires_grad for p in params], x.requires_grad)
+        return [dx] + grads                                # dL/dx, dL/dW_0, dL/db_0, ...
+    return op(out, [x] + list(params), vjp)
+
+
+def relu_mlp_forward(x, params):
+    """(h_0 .. h_L, z_L) of relu_mlp() for the array x: each layer's input, and the output."""
     weights, biases = [p.data for p in params[0::2]], [p.data for p in params[1::2]]
-    hidden = [x.data]                                    # h_0 .. h_L, the inputs of each layer
+    hidden = [x]                                         # h_0 .. h_L, the inputs of each layer
     for W, b in zip(weights[:-1], biases[:-1]):
         z = hidden[-1] @ W
         z += b                                           # z_l = h_l W_l + b_l
         hidden.append(np.maximum(z, 0, out=z))           # h_{l+1} = relu(z_l), in place
     out = hidden[-1] @ weights[-1]
     out += biases[-1]                                    # z_L = h_L W_L + b_L
+    return hidden, out
 
-    def vjp(g):
-        grads = [None] * len(params)
-        for l in reversed(range(len(weights))):
-            W, h = params[2 * l], hidden[l]
-            if W.requires_grad:
-                grads[2 * l] = h.T @ g                   # dL/dW_l = h_l^T dL/dz_l
-            if params[2 * l + 1].requires_grad:
-                grads[2 * l + 1] = g.sum(axis=0)         # dL/db_l = sum over the batch
-            if l == 0 and not x.requires_grad:
-                break
-            # dL/dh_l = dL/dz_l W_l^T; an inner size of 1 (a critic's Q) is an outer product,
-            # which a broadcast multiply does exactly, 4x faster than the matrix product
-            g = g * W.data.T if g.shape[1] == 1 else g @ W.data.T
-            if l > 0:
-                g = g * (h > 0)                          # dL/dz_{l-1} = dL/dh_l relu'(z_{l-1})
-        return [g if x.requires_grad else None] + grads   # dL/dx, dL/dW_0, dL/db_0, ...
-    return op(out, [x] + list(params), vjp)
+
+def relu_mlp_backward(g, hidden, params, wanted, input_grad):
+    """(dL/dx or None, [dL/dW_0, dL/db_0, ...]) of relu_mlp() from g = dL/dz_L and its
+    forward's `hidden`; a parameter's gradient only where `wanted` (one bool per parameter)."""
+    grads = [None] * len(params)
+    for l in reversed(range(len(params) // 2)):
+        W, h = params[2 * l].data, hidden[l]
+        if wanted[2 * l]:
+            grads[2 * l] = h.T @ g                       # dL/dW_l = h_l^T dL/dz_l
+        if wanted[2 * l + 1]:
+            grads[2 * l + 1] = g.sum(axis=0)             # dL/db_l = sum over the batch
+        if l == 0 and not input_grad:
+            return None, grads
+        # dL/dh_l = dL/dz_l W_l^T; an inner size of 1 (a critic's Q) is an outer product,
+        # which a broadcast multiply does exactly, 4x faster than the matrix product
+        g = g * W.T if g.shape[1] == 1 else g @ W.T
+        if l > 0:
+            g = g * (h > 0)                              # dL/dz_{l-1} = dL/dh_l relu'(z_{l-1})
+    return g, grads

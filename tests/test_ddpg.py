@@ -1,8 +1,12 @@
+import copy
+
 import numpy as np
 import pytest
+from gradcheck import check_grad
 
 from snnrl.autograd import Tensor
-from snnrl.ddpg import DDPG, DDPGConfig, ReplayBuffer, soft_update
+from snnrl.ddpg import (DDPG, DDPGConfig, ReplayBuffer, _set_requires_grad, actor_loss, actor_loss_composed,
+                        soft_update, td_loss, td_loss_composed)
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
 from snnrl.optim import flatten
@@ -324,3 +328,164 @@ def test_the_preactivation_penalty_adds_its_exact_gradient():
                for e in np.eye(2)]
     np.testing.assert_allclose(last.bias.grad, numeric, rtol=1e-6, atol=1e-9)
     assert np.any(actor.layers[0].weight.grad != 0)        # it reaches the hidden layer too
+
+
+# ---- the fused losses against the composed ones (ddpg.td_loss, ddpg.actor_loss) ---------
+
+def critic_and_batch(seed, dtype=np.float32, obs_dim=5, act_dim=2, batch=9):
+    rng = np.random.default_rng(seed)
+    critic = MLP((obs_dim + act_dim, 16, 8, 1), "relu", rng=rng, dtype=dtype)
+    obs = rng.uniform(-1, 1, (batch, obs_dim)).astype(dtype)
+    act = rng.uniform(-1, 1, (batch, act_dim)).astype(dtype)
+    return critic, obs, act, rng
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fused_td_loss_is_bit_for_bit_the_composed_loss(seed):
+    critic, obs, act, rng = critic_and_batch(seed)
+    target = Tensor(rng.normal(0, 1, (len(obs), 1)).astype(np.float32))
+    runs = []
+    for loss_fn in (td_loss, td_loss_composed):
+        net = copy.deepcopy(critic)
+        loss = loss_fn(net, obs, act, target)
+        loss.backward()
+        runs.append([loss.data] + [p.grad for p in net.parameters()])
+    for k, (a, b) in enumerate(zip(*runs)):
+        assert a.dtype == b.dtype == np.float32
+        np.testing.assert_array_equal(a, b, err_msg=f"array {k}")
+
+
+def actors(seed):
+    """(name, actor) of each kind whose actions train through actor_loss: deep (tanh),
+    spiking with population decoding (tanh of a readout) and with rate decoding."""
+    rng = np.random.default_rng(seed)
+    spiking = dict(hidden=(12,), encoding="deterministic", rng=rng)
+    out = [("deep", MLP((5, 16, 2), "relu", "tanh", rng=rng)),
+           ("population", SpikingActor(5, 2, decoding="population", population=4, **spiking)),
+           ("rate", SpikingActor(5, 2, **spiking))]
+    for _, actor in out[1:]:
+        for layer in actor.layers:
+            layer.weight.data *= 3.0   # spikes and surrogate windows in every layer
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("penalty", [0.0, 0.2])
+def test_fused_actor_loss_is_bit_for_bit_the_composed_loss(seed, penalty):
+    critic, obs, _, _ = critic_and_batch(seed)
+    for name, actor in actors(seed):
+        runs = []
+        for loss_fn in (actor_loss, actor_loss_composed):
+            net = copy.deepcopy(actor)
+            for p in critic.parameters():   # the critic a constant, as DDPG's step has it
+                p.requires_grad = loss_fn is actor_loss
+            action = net(obs)
+            loss = loss_fn(critic, obs, action, net.preactivation, penalty)
+            loss.backward()
+            runs.append([loss.data] + [p.grad for p in net.parameters()])
+            assert all(p.grad is None for p in critic.parameters())
+            for p in critic.parameters():
+                p.requires_grad = True
+        assert any(np.abs(g).sum() > 0 for g in runs[0][1:]), name
+        for k, (a, b) in enumerate(zip(*runs)):
+            np.testing.assert_array_equal(a, b, err_msg=f"{name}: array {k}")
+
+
+def critic_with(params, sizes=(7, 16, 8, 1)):
+    """A float64 critic MLP whose weights are the given Tensors [W_0, b_0, ...]."""
+    critic = MLP(sizes, "relu", rng=np.random.default_rng(0), dtype=np.float64)
+    for layer, (W, b) in zip(critic.layers, zip(params[0::2], params[1::2])):
+        layer.weight, layer.bias = W, b
+    return critic
+
+
+def test_fused_td_loss_gradients_float64():
+    critic, obs, act, rng = critic_and_batch(3, np.float64)
+    target = Tensor(rng.normal(0, 1, (len(obs), 1)))
+    params = [p.data.copy() for p in critic.parameters()]
+    check_grad(lambda *p: td_loss(critic_with(p), obs, act, target), *params)
+
+
+def test_fused_actor_loss_gradients_float64():
+    critic, obs, act, rng = critic_and_batch(4, np.float64)
+    z = rng.normal(0, 1, act.shape)
+    check_grad(lambda a, z: actor_loss(critic, obs, a, z, 0.7), act, z)
+    check_grad(lambda a: actor_loss(critic, obs, a), act)        # no penalty: the action only
+
+
+class ComposedLossDDPG(DDPG):
+    """A subclass that writes its own actor step from the composed loss, as one that adds
+    terms to it would (here a term of weight `extra` on the action's squares)."""
+
+    extra = 0.0
+
+    def _actor_step(self, obs):
+        critic_params = self.critics[0].parameters()
+        _set_requires_grad(critic_params, False)   # the critic a constant, as DDPG's step has it
+        try:
+            self.actor_opt.zero_grad()
+            action = self.actor(obs)
+            loss = actor_loss_composed(self.critics[0], obs, action, self.actor.preactivation,
+                                       self.config.preact_penalty)
+            if self.extra:
+                loss = loss + self.extra * (action * action).mean()
+            loss.backward()
+            self.actor_opt.step()
+        finally:
+            _set_requires_grad(critic_params, True)
+        return float(loss.data)
+
+
+def filled_point_agent(kind, seed, cls=DDPG):
+    """small_agent() of `cls` with 300 random Point transitions, and 6 batches from them."""
+    agent = small_agent(kind, seed)
+    agent.__class__ = cls
+    env, rng = Point(np.random.default_rng(seed)), np.random.default_rng(seed + 1)
+    obs = env.reset()
+    for _ in range(300):
+        action = rng.uniform(-1, 1, 1).astype(np.float32)
+        next_obs, reward, terminated, truncated = env.step(action)
+        agent.buffer.add(obs, action, reward, next_obs, terminated)
+        obs = env.reset() if terminated or truncated else next_obs
+    return agent, [agent.buffer.sample(32, rng) for _ in range(6)]
+
+
+def all_weights(agent):
+    nets = [agent.actor, *agent.critics, agent.target_actor, *agent.target_critics]
+    return [p.data for net in nets for p in net.parameters()]
+
+
+@pytest.mark.parametrize("kind", ["ddpg", "hybrid"])
+def test_updates_with_fused_losses_land_bit_for_bit_where_the_composed_ones_do(kind):
+    """Six DDPG.update calls (three actor steps): fused critics (td_loss, actor_loss fused)
+    against critics composed from primitives (fused=False: the composed losses), and against
+    a subclass whose actor step composes its own loss; every weight equal, bit for bit."""
+    fused, batches = filled_point_agent(kind, 5)
+    composed, _ = filled_point_agent(kind, 5)
+    subclass, _ = filled_point_agent(kind, 5, ComposedLossDDPG)
+    for net in composed.critics + composed.target_critics:
+        net.fused = False
+    start = [w.copy() for w in all_weights(fused)]
+    for agent in (fused, composed, subclass):
+        for b in batches:
+            agent.update(*b)
+    assert any(not np.array_equal(a, b) for a, b in zip(start, all_weights(fused)))
+    for other in (composed, subclass):
+        for k, (a, b) in enumerate(zip(all_weights(fused), all_weights(other))):
+            np.testing.assert_array_equal(a, b, err_msg=f"array {k}")
+
+
+def test_a_subclass_can_add_a_term_to_the_composed_actor_loss():
+    """The extra term moves the actor (its gradient joins the loss's); the actor step leaves
+    the critic without a gradient and with its requires_grad restored."""
+    plain, batches = filled_point_agent("ddpg", 6, ComposedLossDDPG)
+    extra, _ = filled_point_agent("ddpg", 6, ComposedLossDDPG)
+    extra.extra = 5.0
+    for agent in (plain, extra):
+        for b in batches:
+            agent.update(*b)
+    extra.critic_opts[0].zero_grad()
+    extra._actor_step(batches[0][0])
+    assert all(p.grad is None and p.requires_grad for p in extra.critics[0].parameters())
+    assert any(not np.array_equal(a.data, b.data)
+               for a, b in zip(plain.actor.parameters(), extra.actor.parameters()))
