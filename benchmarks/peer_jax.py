@@ -34,7 +34,8 @@ Timing: one thread each (one BLAS thread for snnrl; XLA_FLAGS below, set before 
 imported, and the CPU time of the JAX rounds against their wall time to show that it ran
 on one core), the same batches and noise, in interleaved rounds (snnrl then JAX, then JAX
 then snnrl, ...), each call waited for (a training loop acts after every update); min and
-median over the rounds; the FLOP floor of an update from benchmarks/floor.py.
+median of the wall time over the rounds, and the min of the CPU time (on a shared machine
+the time a process waits for its core drops out of it); the FLOP floor of an update from benchmarks/floor.py.
 """
 
 import os
@@ -306,20 +307,20 @@ def check_updates(agent, peers, batches, noise):
 # ---- timing --------------------------------------------------------------------------
 
 def time_snnrl(agent, batches, noise):
+    """(wall seconds per update, CPU seconds of the process per update)."""
     agent.rng = Draws(noise)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for batch in batches:
         agent.update(*batch)
-    return (time.perf_counter() - start) / len(batches)
+    return (time.perf_counter() - start) / len(batches), (time.process_time() - cpu) / len(batches)
 
 
 def time_jax(peer, batches, noise32):
-    """(wall seconds per update, CPU seconds of all the process's threads / wall seconds)."""
+    """(wall seconds per update, CPU seconds of all the process's threads per update)."""
     start, cpu = time.perf_counter(), time.process_time()
     for batch, eps in zip(batches, noise32):
         peer.update(batch, eps)
-    wall = time.perf_counter() - start
-    return wall / len(batches), (time.process_time() - cpu) / wall
+    return (time.perf_counter() - start) / len(batches), (time.process_time() - cpu) / len(batches)
 
 
 def main():
@@ -332,7 +333,7 @@ def main():
     from snnrl.run.plan import machine_speed
     print(f"jax {jax.__version__} ({jax.default_backend()}), optax {optax.__version__}; "
           f"XLA_FLAGS={os.environ['XLA_FLAGS']!r}")
-    print(f"S = {machine_speed():,.0f} reach control steps/s on one core (reproduce.machine_speed); "
+    print(f"S = {machine_speed():,.0f} reach control steps/s on one core (snnrl.run.plan.machine_speed); "
           f"load average {os.getloadavg()[0]:.2f}")
     rows = []
     with single_thread():
@@ -367,37 +368,39 @@ def main():
                     encode_deterministic(b[0], agent.actor.timesteps), encode_deterministic(b[3], agent.actor.timesteps)
                 encode_s = (time.perf_counter() - start) / n
             times = {name: [] for name in ("snnrl", *peers)}
-            cpu, floors, products = [], [], floor.update_products(agent)
+            cpu = {name: [] for name in times}
+            floors, products = [], floor.update_products(agent)
             sides = [("snnrl", lambda: time_snnrl(agent, batches, noise))] + [
                 (name, lambda p=peer: time_jax(p, batches, noise32)) for name, peer in peers.items()]
             for r in range(args.rounds):
                 for name, run in sides if r % 2 == 0 else sides[::-1]:
-                    seconds = run()
-                    if name != "snnrl":
-                        seconds, ratio = seconds
-                        cpu.append(ratio)
+                    seconds, cpu_seconds = run()
                     times[name].append(seconds)
+                    cpu[name].append(cpu_seconds)
                 floors.append(floor.floor_seconds(products, 3))
             floor_s, flops = min(f for f, _ in floors), floors[0][1]
             for name in peers:
-                rows.append((kind, name, times["snnrl"], times[name], floor_s, flops))
+                rows.append((kind, name, times["snnrl"], times[name], cpu["snnrl"], cpu[name], floor_s, flops))
+            jax_share = max(c / w for name in peers for c, w in zip(cpu[name], times[name]))
             print(f"[{kind}] {args.rounds} rounds of {n} updates; JAX: CPU time / wall time at most "
-                  f"{max(cpu):.2f} (1.0: one core); the process may run on "
+                  f"{jax_share:.2f} (1.0: one core); the process may run on "
                   f"CPUs {sorted(os.sched_getaffinity(0))}; load average {os.getloadavg()[0]:.2f}",
                   flush=True)
             if encode_s:
                 print(f"[{kind}] of each JAX update, {encode_s * 1e3:.3f} ms is the numpy encoding of s "
                       "and s' (snnrl's update does it too)")
     print(f"\nms per update, {args.rounds} interleaved rounds, min / median; one thread each")
-    print(f"{'agent':>7} {'peer':>15} {'snnrl':>15} {'peer':>15} {'snnrl/peer':>10} {'MFLOP':>7} "
-          f"{'floor ms':>9} {'snnrl/floor':>11} {'peer/floor':>10}")
-    for kind, name, ours, theirs, floor_s, flops in rows:
+    print(f"{'agent':>7} {'peer':>15} {'snnrl':>15} {'peer':>15} {'snnrl/peer':>10} {'CPU ms snnrl':>13} "
+          f"{'peer':>6} {'ratio':>6} {'MFLOP':>7} {'floor ms':>9} {'snnrl/floor':>11} {'peer/floor':>10}")
+    for kind, name, ours, theirs, ours_cpu, theirs_cpu, floor_s, flops in rows:
         a, b, fl = min(ours) * 1e3, min(theirs) * 1e3, floor_s * 1e3
+        ca, cb = min(ours_cpu) * 1e3, min(theirs_cpu) * 1e3
         print(f"{kind:>7} {name:>15} {a:7.2f} {statistics.median(ours) * 1e3:7.2f} {b:7.2f} "
-              f"{statistics.median(theirs) * 1e3:7.2f} {a / b:10.2f} {flops / 1e6:7.1f} {fl:9.2f} "
-              f"{a / fl:11.2f} {b / fl:10.2f}")
-    print("floor: the update's matrix products timed alone with numpy (benchmarks/floor.py), min of "
-          "the rounds; snnrl/peer from the mins")
+              f"{statistics.median(theirs) * 1e3:7.2f} {a / b:10.2f} {ca:13.2f} {cb:6.2f} {ca / cb:6.2f} "
+              f"{flops / 1e6:7.1f} {fl:9.2f} {a / fl:11.2f} {b / fl:10.2f}")
+    print("wall ms min / median, then the min of the CPU ms per update (the process's, so the time it "
+          "waited for a core drops out) and their ratio; floor: the update's matrix products timed "
+          "alone with numpy (benchmarks/floor.py), min of the rounds; snnrl/peer from the mins")
     print(f"S = {machine_speed():,.0f} at the end; load average {os.getloadavg()[0]:.2f}")
 
 
