@@ -93,10 +93,19 @@ class Adam:
         a *= g
         v *= b2
         v += a                              # v_t = b2 v_{t-1} + (1 - b2) g_t^2
-        np.divide(v, c2, out=a)             # v^_t = v_t / (1 - b2^t)
-        np.sqrt(a, out=a)
+        # A bias correction that rounds to 1 in the parameters' dtype (float32: b1^t < 2^-25,
+        # t >= 165; b2^t, t >= 17,321) divides by exactly 1, an identity: its pass is skipped.
+        one = np.ones((), theta.dtype)
+        if np.asarray(c2, theta.dtype) != one:
+            np.divide(v, c2, out=a)         # v^_t = v_t / (1 - b2^t)
+            np.sqrt(a, out=a)
+        else:
+            np.sqrt(v, out=a)
         a += self.eps                       # sqrt(v^_t) + eps
-        np.divide(m, c1, out=b)             # m^_t = m_t / (1 - b1^t)
-        b *= self.lr
+        if np.asarray(c1, theta.dtype) != one:
+            np.divide(m, c1, out=b)         # m^_t = m_t / (1 - b1^t)
+            b *= self.lr
+        else:
+            np.multiply(m, self.lr, out=b)
         b /= a
         theta -= b                          # theta_t = theta_{t-1} - lr m^_t / (sqrt(v^_t) + eps)

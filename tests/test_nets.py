@@ -191,3 +191,26 @@ def test_mlp_fits_regression():
         opt.step()
         losses.append(float(loss.data))
     assert losses[-1] < losses[0] / 100, (losses[0], losses[-1])
+
+
+@pytest.mark.parametrize("dtype, t0", [(np.float32, 150), (np.float32, 17_300), (np.float64, 340)])
+def test_adam_is_the_per_tensor_formula_bit_for_bit_once_the_bias_corrections_round_to_one(dtype, t0):
+    """Across the steps where 1 - b1^t and 1 - b2^t round to 1 in the dtype (float32: 165 and
+    17,321; float64: 356 for b1), where Adam skips those divisions: the formula's bits."""
+    rng = np.random.default_rng(1)
+    shapes = [(3, 2), (2,)]
+    tensors = [Tensor(rng.standard_normal(s).astype(dtype), requires_grad=True) for s in shapes]
+    params = [t.data.copy() for t in tensors]
+    moments = [[rng.uniform(0, 1, s).astype(dtype) for s in shapes] for _ in range(2)]
+    opt = Adam(tensors, lr=0.5)   # a step of the parameters' size: its last bits show in them
+    opt.m[:], opt.v[:], opt.t = np.concatenate([m.ravel() for m in moments[0]]), \
+        np.concatenate([v.ravel() for v in moments[1]]), t0
+    for t in range(t0 + 1, t0 + 41):
+        grads = [rng.standard_normal(s).astype(dtype) for s in shapes]
+        for tensor, g in zip(tensors, grads):
+            tensor.grad = g
+        opt.step()
+        for p, g, m, v in zip(params, grads, *moments):
+            adam_step(p, g, m, v, t, 0.5)
+        for tensor, expected in zip(tensors, params):
+            np.testing.assert_array_equal(tensor.data, expected, err_msg=f"step {t}")
