@@ -187,11 +187,12 @@ def actor_loss(critic, obs, action, z=None, penalty=0.0):
     return op(loss, (action, z) if penalised else (action,), vjp)
 
 
-def soft_update(target, source, tau):
+def soft_update(target, source, tau, scratch=None):
     """theta' <- tau theta + (1 - tau) theta' (Lillicrap et al. 2015, Algorithm 1), in place,
-    on two networks' flat parameter buffers of the same layout (optim.flatten)."""
+    on two networks' flat parameter buffers of the same layout (optim.flatten); `scratch`,
+    an array like them, holds tau theta (else a temporary is allocated)."""
     target *= 1.0 - tau
-    target += tau * source
+    target += np.multiply(source, tau, out=scratch)
 
 
 def _set_requires_grad(params, flag):
@@ -224,6 +225,7 @@ class DDPG:
         # (target, source) flat buffers, laid out alike: a soft update is one pass each
         self.soft_pairs = [(flatten(self.target_actor.parameters()), self.actor_opt.flat)] + [
             (flatten(t.parameters()), opt.flat) for t, opt in zip(self.target_critics, self.critic_opts)]
+        self.soft_scratch = [np.empty_like(source) for _, source in self.soft_pairs]
         self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size)
         self.steps, self.updates = 0, 0
         self.noise_state = np.zeros(self.act_dim)   # the AR(1) noise of this episode
@@ -297,8 +299,8 @@ class DDPG:
         self.updates += 1
         if self.updates % cfg.policy_delay == 0:
             losses["actor"] = self._actor_step(obs)
-            for target, source in self.soft_pairs:
-                soft_update(target, source, cfg.tau)
+            for (target, source), scratch in zip(self.soft_pairs, self.soft_scratch):
+                soft_update(target, source, cfg.tau, scratch)
         return losses
 
     def _actor_step(self, obs):

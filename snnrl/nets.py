@@ -152,6 +152,6 @@ def relu_mlp_backward(g, hidden, params, wanted, input_grad):
         # dL/dh_l = dL/dz_l W_l^T; an inner size of 1 (a critic's Q) is an outer product,
         # which a broadcast multiply does exactly, 4x faster than the matrix product
         g = g * W.T if g.shape[1] == 1 else g @ W.T
-        if l > 0:
-            g = g * (h > 0)                              # dL/dz_{l-1} = dL/dh_l relu'(z_{l-1})
+        if l > 0:                                        # (g is new here: in place)
+            np.multiply(g, h > 0, out=g)                 # dL/dz_{l-1} = dL/dh_l relu'(z_{l-1})
     return g, grads

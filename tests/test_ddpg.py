@@ -108,6 +108,16 @@ def test_soft_update_formula():
         np.testing.assert_allclose(t.data, 0.1 * s.data + 0.9 * b, rtol=1e-6)
 
 
+def test_soft_update_with_a_scratch_buffer_is_the_same_bits():
+    rng = np.random.default_rng(1)
+    target, source = rng.standard_normal((2, 50)).astype(np.float32)
+    expected = target * np.float32(0.99) + source * np.float32(0.01)   # as the line computes it
+    scratch = np.empty_like(source)
+    soft_update(target, source, 0.01, scratch)
+    np.testing.assert_array_equal(target, expected)
+    np.testing.assert_array_equal(scratch, source * np.float32(0.01))
+
+
 class ConstantActor:
     """An actor whose action is a fixed parameter, to read off the critic's target."""
 

@@ -3,7 +3,8 @@ import pytest
 from gradcheck import numeric_grad
 
 from snnrl.autograd import Tensor
-from snnrl.lif import (SpikingActor, encode_bernoulli, encode_deterministic, lif_forward,
+from snnrl.lif import (CURRENT_DECAY, V_TH, VOLTAGE_DECAY, SpikingActor, encode_bernoulli,
+                       encode_deterministic, lif_backward, lif_forward,
                        run_composed, stbp, surrogate)
 
 
@@ -210,3 +211,34 @@ def test_rate_actor_preactivation_is_output_mean_voltage():
     actor(np.array([[1.0]]))
     # voltages 0.4, 0.9, 0.7, 0.75, 0.775 (the golden trace above)
     np.testing.assert_allclose(actor.preactivation.data, [[np.mean([0.4, 0.9, 0.7, 0.75, 0.775]) - 0.5]])
+
+
+def bits(a):
+    return np.ascontiguousarray(a).view(np.uint32)
+
+
+def test_lif_passes_are_the_equations_to_the_bit_signed_zeros_included():
+    """lif_forward and lif_backward against the equations written literally from zero states
+    (c_0 = v_0 = o_0 = 0, dL/dv_{T+1} = dL/dc_{T+1} = 0), compared as bit patterns: inputs with
+    -0.0 and exact zeros, where a shortcut (a copy for 0 + x) could flip the sign of a zero."""
+    rng = np.random.default_rng(0)
+    current = rng.choice(np.float32([-0.0, 0.0, -0.25, 0.25, 0.5, 0.75, 1.0]), (5, 6, 40))
+    grad = rng.choice(np.float32([-0.0, 0.0, -1.0, 0.5]), current.shape)
+    voltage, spikes = lif_forward(current)
+    c = v = o = np.zeros_like(current[0])
+    for t in range(len(current)):
+        c = c * np.float32(CURRENT_DECAY) + current[t]
+        v = v * np.float32(VOLTAGE_DECAY) * (1 - o) + c
+        o = (v > V_TH).astype(np.float32)
+        np.testing.assert_array_equal(bits(voltage[t]), bits(v), err_msg=f"v, step {t}")
+        np.testing.assert_array_equal(bits(spikes[t]), bits(o), err_msg=f"o, step {t}")
+    assert np.signbit(voltage[0]).any() and (voltage[0] == 0).any()
+    expected = np.empty_like(current)
+    dv = dc = np.zeros_like(current[0])
+    for t in reversed(range(len(current))):
+        h = (np.abs(voltage[t] - V_TH) < 0.5).astype(np.float32)
+        k = (1 - spikes[t] - voltage[t] * h) * np.float32(VOLTAGE_DECAY)
+        dv = dv * k + grad[t] * h                       # dL/dv_t = g_t h_t + k_t dL/dv_{t+1}
+        dc = dc * np.float32(CURRENT_DECAY) + dv        # dL/dc_t = dL/dv_t + alpha dL/dc_{t+1}
+        expected[t] = dc
+    np.testing.assert_array_equal(bits(lif_backward(grad, voltage, spikes)), bits(expected))
