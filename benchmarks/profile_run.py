@@ -30,7 +30,8 @@ trials, 3 seeds.
     files         writing a checkpoint and an evaluation record (records.save_*)
 
 The parts are timed exclusively: a part inside another (the env inside a check) counts
-for the outer one.
+for the outer one. Every timer reads the process's CPU time (one thread: BLAS pinned), so
+on a machine shared with other work the time spent waiting for a core drops out.
 """
 
 import argparse
@@ -72,7 +73,7 @@ ROWS = ("updates",) + tuple("  " + p for p in UPDATE_PARTS) + (
 
 
 class Timers:
-    """Exclusive wall time per part: wrap(owner, name, part) times owner.name; a part
+    """Exclusive CPU time per part: wrap(owner, name, part) times owner.name; a part
     called inside another is charged to the outermost one, and `inner` parts to the
     pair (outer, inner)."""
 
@@ -93,14 +94,14 @@ class Timers:
         original = getattr(owner, name)
 
         def timed(*args, **kwargs):
-            self._charge(time.perf_counter())
+            self._charge(time.process_time())
             self.stack.append(part)
             if len(self.stack) == 1 or part in self.inner:
                 self.calls[self._key()] += 1
             try:
                 return original(*args, **kwargs)
             finally:
-                self._charge(time.perf_counter())
+                self._charge(time.process_time())
                 self.stack.pop()
         setattr(owner, name, timed)
         self.patched.append((owner, name, original))
@@ -127,12 +128,12 @@ def profile_training(task, agent, episodes):
     timers.wrap(optim.Adam, "step", "adam")
     timers.wrap(lif, "lif_forward", "lif")
     timers.wrap(lif, "lif_backward", "lif")
-    start = time.perf_counter()
+    start = time.process_time()
     try:
         result = experiments.train(task, agent, 0, short_protocol(episodes))
     finally:
         timers.restore()
-    total = time.perf_counter() - start
+    total = time.process_time() - start
     s, steps, updates = timers.seconds, result["env_steps"], max(1, result["updates"])
     update = sum(v for k, v in s.items() if k[0] == "update")
     in_steps = total - sum(v for k, v in s.items() if k[0] in ("update", "check"))
@@ -156,16 +157,16 @@ def trained_actor(results_dir, task, agent, fallback):
 
 def evaluation_seconds(task, actor, trials=None, envs=2):
     """Seconds of one full evaluation (10 environments x the trials), from `envs`."""
-    start = time.perf_counter()
+    start = time.process_time()
     experiments.evaluate(task, actor, trials, configs=TASKS[task].evaluation[:envs])
-    return (time.perf_counter() - start) * len(TASKS[task].evaluation) / envs
+    return (time.process_time() - start) * len(TASKS[task].evaluation) / envs
 
 
 def chained_seconds(reach_actor, transfer_actor, trials=None, envs=2):
-    start = time.perf_counter()
+    start = time.process_time()
     experiments.evaluate_chained(reach_actor, transfer_actor, trials or Protocol().chained_trials,
                                  configs=TASKS["reach"].evaluation[:envs])
-    return (time.perf_counter() - start) * len(TASKS["reach"].evaluation) / envs
+    return (time.process_time() - start) * len(TASKS["reach"].evaluation) / envs
 
 
 def file_seconds(result, task, trials=None):
@@ -175,11 +176,11 @@ def file_seconds(result, task, trials=None):
     evals = experiments.evaluate(task, actor, trials, configs=TASKS[task].evaluation[:1]) \
         * len(TASKS[task].evaluation)
     with tempfile.TemporaryDirectory() as folder:
-        start = time.perf_counter()
+        start = time.process_time()
         checkpoints.save_training(Path(folder) / "t.npz", result, Protocol())
-        middle = time.perf_counter()
+        middle = time.process_time()
         records.save_records(Path(folder) / "e.npz", evals)
-        return middle - start, time.perf_counter() - middle
+        return middle - start, time.process_time() - middle
 
 
 def counts(metrics_path):
