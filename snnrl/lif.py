@@ -122,19 +122,19 @@ def lif_forward(current, ramp=False):
     the gradient check runs it against finite differences.
     """
     voltage, spikes = np.empty_like(current), np.empty_like(current)
-    c, not_fired = np.empty_like(current[0]), np.empty_like(current[0])
+    c = np.zeros_like(current[0])
+    not_fired = np.empty_like(c)
     for t in range(current.shape[0]):   # written straight into the outputs: no per-step copies
+        c *= CURRENT_DECAY
+        c += current[t]                  # c_t = 0.5 c_{t-1} + x_t W + b
         v = voltage[t]
-        if t == 0:                       # no step before: c_{t-1} = v_{t-1} = o_{t-1} = 0, so
-            np.add(current[0], 0.0, out=c)   # c_1 = 0 + I_1 (0 + x = x + 0, to the bit)
-            np.copyto(v, c)              # v_1 = 0 + c_1 = c_1 (c_1 is never -0)
+        if t == 0:
+            v[...] = 0.0                 # no step before: v_{t-1} = o_{t-1} = 0
         else:
-            c *= CURRENT_DECAY
-            c += current[t]              # c_t = 0.5 c_{t-1} + x_t W + b
             np.multiply(voltage[t - 1], VOLTAGE_DECAY, out=v)
             np.subtract(1, spikes[t - 1], out=not_fired)
             v *= not_fired
-            v += c                       # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
+        v += c                           # v_t = 0.75 v_{t-1} (1 - o_{t-1}) + c_t
         if ramp:
             np.clip((v - V_TH + SURROGATE_HALF_WIDTH) * SURROGATE_SCALE, 0, 1, out=spikes[t])
         else:
