@@ -38,7 +38,7 @@ class Point:
         return self.obs(), 10 * (before - after) + 5.0 * success, success, self.t >= 15
 
 
-def small_agent(kind, seed, **overrides):
+def small_agent(kind, seed, cls=None, **overrides):
     rng = np.random.default_rng(seed)
     if kind == "ddpg":
         actor = MLP((1, 32, 32, 1), "relu", "tanh", rng=rng)
@@ -47,7 +47,7 @@ def small_agent(kind, seed, **overrides):
     settings = dict(critic_hidden=(32, 32), batch_size=32, warmup_steps=200, noise_decay_steps=1500,
                     actor_lr=3e-4, critic_lr=1e-3, tau=0.02)
     config = DDPGConfig(**{**settings, **overrides})
-    return DDPG(actor, 1, 1, config, rng)
+    return (cls or DDPG)(actor, 1, 1, config, rng)
 
 
 def train_point(agent, episodes):
@@ -448,8 +448,7 @@ class ComposedLossDDPG(DDPG):
 
 def filled_point_agent(kind, seed, cls=DDPG):
     """small_agent() of `cls` with 300 random Point transitions, and 6 batches from them."""
-    agent = small_agent(kind, seed)
-    agent.__class__ = cls
+    agent = small_agent(kind, seed, cls)
     env, rng = Point(np.random.default_rng(seed)), np.random.default_rng(seed + 1)
     obs = env.reset()
     for _ in range(300):
