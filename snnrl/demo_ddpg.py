@@ -1,5 +1,5 @@
 """DDPG from demonstrations (Nair et al. 2018) for either actor, and the training of
-end_to_end_learned that uses it (design §15): a demonstration buffer whose transitions
+end_to_end_learned that uses it (design §16): a demonstration buffer whose transitions
 join every critic batch, a behaviour-cloning loss on them, kept only where the critic
 rates the demonstrated action above the actor's (the Q-filter), and episodes restarted
 along the scripted demonstration (Salimans and Chen 2018).
@@ -115,7 +115,7 @@ class DemoDDPG(DDPG):
 
 @dataclass(frozen=True)
 class Scheme:
-    """The levers of the training (design §15); a Task's `trainer`. Levers off: DDPG."""
+    """The levers of the training (design §16); a Task's `trainer`. Levers off: DDPG."""
 
     restart_prob: float = 0.5
     """share of episodes restarted along the demonstration, at a uniform fraction of it"""

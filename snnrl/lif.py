@@ -179,10 +179,10 @@ def lif_backward(grad_spikes, voltage, spikes, detach_reset=False, grad_voltage=
             dv += grad_voltage                        #          + dL/dv_t|direct
         dc = grad_current[t]                          # dL/dI_t = dL/dc_t, so written there
         if t == T - 1:
-            dc[...] = 0.0                             # dL/dc_{T+1} = 0
+            np.add(dv, 0.0, out=dc)                   # dL/dc_{T+1} = 0: dv + 0 (= 0 + dv)
         else:
             np.multiply(grad_current[t + 1], CURRENT_DECAY, out=dc)
-        dc += dv                                      # dL/dc_t = dL/dv_t + alpha dL/dc_{t+1}
+            dc += dv                                  # dL/dc_t = dL/dv_t + alpha dL/dc_{t+1}
     return grad_current
 
 

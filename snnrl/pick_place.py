@@ -1,4 +1,4 @@
-"""Pick and place learned end to end (beyond the paper, design §15): one policy, Eq. 6's
+"""Pick and place learned end to end (beyond the paper, design §16): one policy, Eq. 6's
 task and 3-D action, an observation that shows the gripper, potential-based shaping, and
 a scripted demonstrator whose states training episodes may restart from.
 
@@ -116,7 +116,7 @@ def demo_action(world, goal):
 
 class PickPlaceEnv(GantryEnv):
     """Reach, grasp and carry in one policy with the gripper observed (module docstring).
-    `shaping` and `observation` are class settings: an ablation subclasses (design §15)."""
+    `shaping` and `observation` are class settings: an ablation subclasses (design §16)."""
 
     task, obs_dim, act_dim = "end_to_end_learned", 10, 3
     obs_names = ("dx", "dy", "opening", "contact_l", "contact_r", "c", "Gx-bx", "Gy-by", "u_x", "u_y")
