@@ -177,7 +177,7 @@ def fixed_point_metrics(runs, rows, metrics, protocol, agent="hybrid"):
 
 def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None):
     """runs: {(table key, agent): [per-seed run dicts]} -> the metrics.json dict (design §8).
-    machine_speed: reach control steps/s on one core (reproduce.machine_speed)."""
+    machine_speed: reach control steps/s on one core (run.plan.machine_speed)."""
     metrics = {"config": config, "wall_s": wall_s}
     if machine_speed:
         metrics["machine_speed"] = machine_speed
