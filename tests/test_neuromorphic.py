@@ -467,17 +467,23 @@ def test_norse_needs_our_dt(oracles, tmp_path):
 
 def test_a_trained_checkpoint_exported_by_the_command_line_runs_the_same_in_both(oracles, checkpoints, tmp_path):
     from snnrl.checkpoints import actor_from_checkpoint
-    out = tmp_path / "reach-hybrid-seed0.nir"
-    done = subprocess.run([sys.executable, "-m", "snnrl.neuromorphic", str(checkpoints["hybrid"]), str(out),
-                           "--readout"], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert done.returncode == 0, done.stderr
     a, _ = actor_from_checkpoint(checkpoints["hybrid"], "best", rng=0)
+    export_and_run(oracles, checkpoints["hybrid"], tmp_path / "reach-hybrid-seed0.nir", a, a)
+
+
+def export_and_run(oracles, checkpoint, out, actor, expected, *flags):
+    """The CLI exports `checkpoint` to `out`; snnTorch and Norse run the graph on the
+    states `actor` visits spike for spike as `expected` (the float or the integer actor)."""
+    done = subprocess.run([sys.executable, "-m", "snnrl.neuromorphic", str(checkpoint), str(out),
+                           "--readout", *flags], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
     graph = nm.read(out)
-    spikes = a.encode(oracles.visited(a, "reach"))
-    ours = a.run(spikes).data
+    spikes = expected.encode(oracles.visited(actor, "reach"))
+    ours = expected.run(spikes).data
     for layers, outputs in (oracles.run_snntorch(graph, spikes), oracles.run_norse(graph, spikes, nm.DT)):
-        assert oracles.mismatches(layers, a) == [0] * len(a.layers)
+        assert oracles.mismatches(layers, expected) == [0] * len(expected.layers)
         assert np.abs(oracles.readout_actions(outputs) - ours).max() <= 1e-6
+    return done
 
 
 @pytest.mark.parametrize("decoding", ["rate", "population"])
@@ -500,16 +506,8 @@ def test_snntorch_and_norse_step_spike_for_spike_with_the_integer_actor(oracles,
 
 
 def test_a_checkpoint_exported_at_8_bits_runs_as_the_integer_actor_in_both(oracles, checkpoints, tmp_path):
-    out = tmp_path / "reach-hybrid-seed0-8bit.nir"
-    done = subprocess.run([sys.executable, "-m", "snnrl.neuromorphic", str(checkpoints["hybrid"]), str(out),
-                           "--readout", "--bits", "8"], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert "8-bit integer weights" in done.stdout
     a, _ = actor_from_checkpoint(checkpoints["hybrid"], "best", rng=0)
     q = fx.quantise(a, 8, frac_bits=fx.exact_frac_bits(a.timesteps))
-    graph = nm.read(out)
-    spikes = q.encode(oracles.visited(a, "reach"))
-    ours = q.run(spikes).data
-    for layers, outputs in (oracles.run_snntorch(graph, spikes), oracles.run_norse(graph, spikes, nm.DT)):
-        assert oracles.mismatches(layers, q) == [0] * len(q.layers)
-        assert np.abs(oracles.readout_actions(outputs) - ours).max() <= 1e-6
+    done = export_and_run(oracles, checkpoints["hybrid"], tmp_path / "reach-hybrid-seed0-8bit.nir", a, q,
+                          "--bits", "8")
+    assert "8-bit integer weights" in done.stdout
