@@ -6,7 +6,8 @@
 
 A lever is a name of LEVERS (the declared scheme with one lever removed) or a JSON object
 of changes: "scheme" (demo_ddpg.Scheme fields), "shaping" (pick_place.Shaping fields),
-"observation" ("gripper" or "eq5"), "update_every". Each becomes a task of its own,
+"observation" ("gripper" or "eq5"), "update_every", "tiebreak" (how many of the checks'
+tie-breaking placements over the workspace). Each becomes a task of its own,
 declared beside end_to_end_learned with its placements, stream and trials, and is trained
 and scored by benchmarks/tune.py (validation and low-start sets, never seeds 0-2 or the
 evaluation environments); the remaining arguments go to tune.py (--seeds, --agent,
@@ -21,6 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from snnrl.registry import register                                  # noqa: E402
+from snnrl.placements import workspace_set                            # noqa: E402
 from snnrl.tasks import TASKS                                        # noqa: E402
 
 import tune                                                          # noqa: E402
@@ -35,6 +37,12 @@ LEVERS = {      # the declared scheme with one lever removed
     "no-bc": {"scheme": {"bc_weight": 0.0}},
     "no-demos": {"scheme": {"demo_episodes": 0}},
     "no-q-filter": {"scheme": {"q_filter": False}},
+    "no-pretrain": {"scheme": {"pretrain_steps": 0}},
+    "no-critic-warmup": {"scheme": {"critic_warmup": 0}},
+    "no-workspace": {"scheme": {"workspace": 0.0}},
+    "no-tiebreak": {"tiebreak": 0},
+    # no reinforcement learning: the actor as pretrained (its critics learn, it never does)
+    "pretrain-only": {"scheme": {"critic_warmup": 10 ** 9}},
 }
 
 
@@ -42,13 +50,17 @@ def declare(name, changes):
     """Declare the lever as a task: end_to_end_learned with its env and trainer changed."""
     base = TASKS[BASE]
     changes = dict(changes)
-    unknown = set(changes) - {"scheme", "shaping", "observation", "update_every"}
+    unknown = set(changes) - {"scheme", "shaping", "observation", "update_every", "tiebreak"}
     if unknown:
         raise SystemExit(f"unknown lever fields {sorted(unknown)}")
     attrs = {"task": name, "shaping": replace(base.env.shaping, **changes.get("shaping", {})),
              "observation": changes.get("observation", base.env.observation)}
     env = type(f"Lever_{len(TASKS)}", (base.env,), attrs)
-    return register(replace(base, name=name, env=env, trainer=replace(base.trainer, **changes.get("scheme", {})),
+    low_starts = base.low_starts
+    if "tiebreak" in changes:     # how many of the checks' tie-breaking placements (tasks.py's)
+        low_starts = workspace_set(base.stream, changes["tiebreak"], base.evaluation)
+    return register(replace(base, name=name, env=env, low_starts=low_starts,
+                            trainer=replace(base.trainer, **changes.get("scheme", {})),
                             update_every=changes.get("update_every", base.update_every),
                             generalise=False, generalisation=(), views=False, figures=(), table=None, row=None))
 

@@ -41,9 +41,12 @@ def training_settings(protocol_dict, task):
 
 
 def training_header(task, protocol_dict):
-    """Everything besides the code that a training of task depends on."""
+    """Everything besides the code that a training of task depends on (a task's own
+    trainer, registry.Task.trainer, by its repr; a task without one has no such key)."""
+    trainer = TASKS[task].trainer
     return {"protocol": training_settings(protocol_dict, task), "env": as_json(env_settings(task)),
-            "configs": as_json(TASKS[task].train), "low_starts": as_json(TASKS[task].low_starts)}
+            "configs": as_json(TASKS[task].train), "low_starts": as_json(TASKS[task].low_starts),
+            **({"trainer": repr(trainer)} if trainer is not None else {})}
 
 
 def save_training(path, result, protocol=None):

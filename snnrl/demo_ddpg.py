@@ -1,8 +1,10 @@
 """DDPG from demonstrations (Nair et al. 2018) for either actor, and the training of
 end_to_end_learned that uses it (design §16): a demonstration buffer whose transitions
 join every critic batch, a behaviour-cloning loss on them, kept only where the critic
-rates the demonstrated action above the actor's (the Q-filter), and episodes restarted
-along the scripted demonstration (Salimans and Chen 2018).
+rates the demonstrated action above the actor's (the Q-filter), the actor pretrained on
+them by that loss alone while the critics warm up after it (Rajeswaran et al. 2018), and
+episodes restarted along the scripted demonstration (Salimans and Chen 2018) or placed
+over the whole workspace.
 
 Per update, N_R transitions from the replay buffer and N_D from the demonstration buffer
 form one batch; the critics learn the TD error on all of it (snnrl.ddpg), and the actor
@@ -27,7 +29,7 @@ import numpy as np
 from snnrl.autograd import Tensor, no_grad
 from snnrl.ddpg import DDPG, ReplayBuffer, _set_requires_grad
 from snnrl.pick_place import demo_action
-from snnrl.placements import jitter
+from snnrl.placements import jitter, sample_away
 
 
 def bc_loss(actions, labels, keep):
@@ -59,15 +61,31 @@ class DemoDDPG(DDPG):
     feed the critic); q_filter: False clones every demonstrated action."""
 
     def __init__(self, actor, obs_dim, act_dim, config=None, rng=None, update_every=1,
-                 demo_batch=32, bc_weight=1.0, q_filter=True, demo_capacity=50_000):
+                 demo_batch=32, bc_weight=1.0, q_filter=True, demo_capacity=50_000, critic_warmup=0):
         super().__init__(actor, obs_dim, act_dim, config, rng, update_every)
         self.demo = DemoBuffer(obs_dim, act_dim, demo_capacity)
         self.demo_batch, self.bc_weight, self.q_filter = int(demo_batch), float(bc_weight), bool(q_filter)
+        self.critic_warmup = int(critic_warmup)
         self._demo_part = None           # (first demo row, labels) of the batch being updated
         self.bc_stats = {"kept": 0.0, "bc": 0.0}
 
     def add_demo(self, obs, act, rew, next_obs, terminated, label=None):
         self.demo.add(obs, act, rew, next_obs, terminated, label)
+
+    def pretrain(self, steps, batch_size, lr):
+        """`steps` of the BC loss alone on the demonstrations, every label kept, then the
+        target actor set to the actor: learning starts near the demonstrator (Rajeswaran
+        et al. 2018 pretrain so before their demonstration-augmented policy gradient)."""
+        keep, actor_lr = np.ones(batch_size, np.float32), self.actor_opt.lr
+        self.actor_opt.lr = lr
+        for _ in range(int(steps)):
+            obs, *_, labels = self.demo.sample(batch_size, self.rng)
+            self.actor_opt.zero_grad()
+            bc_loss(self.actor(obs), labels, keep).backward()
+            self.actor_opt.step()
+        self.actor_opt.lr = actor_lr
+        target, source = self.soft_pairs[0]    # (target actor, actor): flat, laid out alike
+        np.copyto(target, source)
 
     def update(self, obs, act, rew, next_obs, terminated):
         """One update on the replay batch joined by demo_batch demonstration transitions."""
@@ -81,7 +99,10 @@ class DemoDDPG(DDPG):
                               np.concatenate([terminated, d_term]))
 
     def _actor_step(self, obs):
-        """L = -Q(s, mu(s)) + the pre-activation penalty + the Q-filtered BC loss."""
+        """L = -Q(s, mu(s)) + the pre-activation penalty + the Q-filtered BC loss; none in
+        the first critic_warmup updates, while the critic learns what the actor does."""
+        if self.critic_warmup and self.updates <= self.critic_warmup:
+            return 0.0
         if self._demo_part is None or self.bc_weight == 0:
             return super()._actor_step(obs)
         cfg, (n, labels) = self.config, self._demo_part
@@ -115,19 +136,29 @@ class DemoDDPG(DDPG):
 
 @dataclass(frozen=True)
 class Scheme:
-    """The levers of the training (design §16); a Task's `trainer`. Levers off: DDPG."""
+    """The levers of the training (design §16), chosen on tuning seeds
+    (docs/tuning.md#learned-end-to-end); a Task's `trainer`. Levers off: DDPG."""
 
     restart_prob: float = 0.5
     """share of episodes restarted along the demonstration, at a uniform fraction of it"""
-    demo_episodes: int = 40
+    workspace: float = 0.5
+    """share of episodes, and of demonstrations, placed over the whole workspace rather than
+    on the training placements (every box EVAL_SEPARATION from each evaluation box)"""
+    demo_episodes: int = 200
     """demonstrator episodes in the demonstration buffer (0: none, no BC loss)"""
     demo_noise: float = 0.1
     """std of the Gaussian noise on the demonstrator's executed actions (DART)"""
     demo_batch: int = 32
     """demonstration transitions joined to every update's batch"""
-    bc_weight: float = 10.0
+    pretrain_steps: int = 4000
+    """steps of behaviour cloning on the demonstrations before the first episode"""
+    pretrain_lr: float = 1e-3
+    """the actor's learning rate in those steps (DDPG's afterwards)"""
+    critic_warmup: int = 1000
+    """updates at the start in which only the critics learn (the actor as pretrained)"""
+    bc_weight: float = 100.0
     """weight of the Q-filtered behaviour-cloning loss (0: the demonstrations feed the critic
-    only); 10 from tuning seeds (docs/tuning.md#learned-end-to-end)"""
+    only)"""
     q_filter: bool = True
     """keep the BC loss only where Q(s, a_demo) > Q(s, mu(s))"""
 
@@ -149,16 +180,28 @@ class Training:
         if not s.demo_episodes:
             return DDPG(actor, obs_dim, act_dim, config, rng, update_every)
         learner = DemoDDPG(actor, obs_dim, act_dim, config, rng, update_every, demo_batch=s.demo_batch,
-                           bc_weight=s.bc_weight, q_filter=s.q_filter)
+                           bc_weight=s.bc_weight, q_filter=s.q_filter, critic_warmup=s.critic_warmup)
         self.demo_success = fill_demos(learner, self.task, s, self.rng)
+        if s.pretrain_steps:
+            learner.pretrain(s.pretrain_steps, config.batch_size, s.pretrain_lr)
         return learner
 
     def start(self, options, episode, episodes):
-        """The episode's reset options: a restart along the demonstration, restart_prob of them."""
+        """The episode's reset options: over the workspace, `workspace` of them; a restart
+        along the demonstration, restart_prob of them."""
+        if self.scheme.workspace and self.rng.random() < self.scheme.workspace:
+            options = workspace_placement(self.task, self.rng)
         if self.rng.random() >= self.scheme.restart_prob:
             return options
         handover = int(self.rng.random() * demo_length(self.task, options))
         return {**options, "handover": handover} if handover else options
+
+
+def workspace_placement(task, rng):
+    """A jittered placement drawn over the workspace (snnrl.placements.sample), its box
+    before the jitter at least EVAL_SEPARATION from every evaluation box, as the training
+    boxes are."""
+    return jitter(sample_away(rng, 1, task.evaluation)[0], rng)
 
 
 def demo_length(task, options):
@@ -178,7 +221,11 @@ def fill_demos(learner, task, scheme, rng):
     their success rate."""
     env, wins = task.env(_rewards()), 0
     for k in range(scheme.demo_episodes):
-        obs, _ = env.reset(options=jitter(task.train[k % len(task.train)], rng))
+        if scheme.workspace and rng.random() < scheme.workspace:
+            options = workspace_placement(task, rng)
+        else:
+            options = jitter(task.train[k % len(task.train)], rng)
+        obs, _ = env.reset(options=options)
         while True:
             label = np.asarray(demo_action(env.world, env.goal), np.float32)
             act = np.clip(label + scheme.demo_noise * rng.normal(size=3), -1, 1).astype(np.float32)

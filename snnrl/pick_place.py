@@ -4,8 +4,8 @@ a scripted demonstrator whose states training episodes may restart from.
 
 The paper's end-to-end scheme (§5.3, Eq. 5, Eq. 6) failed (Fig. 11), and so does
 snnrl's `end_to_end` task, kept as it is. `end_to_end_learned` departs from it in the
-observation and the reward only; the world, the action, the placements, the knock,
-the goal and the time limit are end_to_end's:
+observation and the reward here, and in its training (snnrl.demo_ddpg); the world, the
+action, the evaluation placements, the knock, the goal and the time limit are end_to_end's:
 
 - the observation (below) shows what Eq. 5 hides: the fingers' opening and the contact
   sensors (§3: the box has them), the signed offsets of Eq. 3 (reach) and the box's

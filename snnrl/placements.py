@@ -28,6 +28,10 @@ EVAL_SEPARATION = 0.05      # evaluation boxes at least this far from training b
 # task, so the best-check actors also meet placements drawn over the whole workspace
 # from a seed of their own (not the evaluation, tuning or validation seeds).
 GENERALISATION_SEED = 20231303
+# Placements over the workspace that a training checks on (end_to_end_learned's
+# tie-breaking checks, design §16) are drawn from a seed of their own, every box
+# EVAL_SEPARATION from each evaluation box.
+WORKSPACE_SEED = 20231118
 GENERALISATION_SIZE = 100
 # Low starts over the training boxes: the gripper started lower, at the same x, this far
 # above the box. Nothing trains on them; they only break ties among the checks that share
@@ -63,17 +67,28 @@ def _mm(v):
     return round(float(v), 3)
 
 
-def evaluation_set(stream, train, with_start=True, n=EVAL_SIZE):
-    """n evaluation placements drawn from EVAL_SEED and a task's random `stream`, each box
-    at least EVAL_SEPARATION from every training box."""
-    rng = np.random.default_rng([EVAL_SEED, stream])
-    train_boxes = [p["box"][:2] for p in train]
+def sample_away(rng, n, others, with_start=True):
+    """n placements drawn by `sample`, each box at least EVAL_SEPARATION from every box of
+    the placements `others`."""
+    boxes = [p["box"][:2] for p in others]
     placements = []
     while len(placements) < n:
         placement = sample(rng, with_start)
-        if min(math.dist(placement["box"][:2], b) for b in train_boxes) >= EVAL_SEPARATION:
+        if min(math.dist(placement["box"][:2], b) for b in boxes) >= EVAL_SEPARATION:
             placements.append(placement)
     return tuple(placements)
+
+
+def evaluation_set(stream, train, with_start=True, n=EVAL_SIZE):
+    """n evaluation placements drawn from EVAL_SEED and a task's random `stream`, each box
+    at least EVAL_SEPARATION from every training box."""
+    return sample_away(np.random.default_rng([EVAL_SEED, stream]), n, train, with_start)
+
+
+def workspace_set(stream, n, evaluation, with_start=True):
+    """n placements over the workspace for a training's checks, from WORKSPACE_SEED and a
+    task's random `stream`, each box at least EVAL_SEPARATION from every box of `evaluation`."""
+    return sample_away(np.random.default_rng([WORKSPACE_SEED, stream]), n, evaluation, with_start)
 
 
 def generalisation_set(stream, taken, with_start=True, n=GENERALISATION_SIZE):

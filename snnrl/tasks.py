@@ -402,6 +402,8 @@ from snnrl.pick_place import PickPlaceEnv     # noqa: E402
 END_TO_END_LEARNED = register(Task(
     "end_to_end_learned", PickPlaceEnv, stream=4, trials=END_TO_END.trials, train=END_TO_END.train,
     evaluation=END_TO_END.evaluation, generalise=True, update_every=4, trainer=Scheme(),
+    # ties between checks broken over the workspace, the placements Scheme.workspace trains on
+    low_starts=placements.workspace_set(4, 8, END_TO_END.evaluation),
     table="end_to_end", row="learned (design §16)",
     figures=(Figure("end_to_end", "fig11_end_to_end_learned.png", "End-to-end learned (beyond the paper), "
                     "hybrid DDPG", "hybrid"),), views=True, training_cost=3.0))

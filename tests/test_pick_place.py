@@ -209,3 +209,63 @@ def test_diagnosis_and_study_run(tmp_path):
                       "--episodes", "1", "--trials", "1", "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr[-2000:]
     assert "end_to_end_learned:no-bc" in done.stdout and "| 3 |" in done.stdout
+
+
+def test_workspace_placements_keep_away_from_the_evaluation_boxes():
+    """The training over the workspace and the checks' tie-breaking placements never put a
+    box within EVAL_SEPARATION of an evaluation box (before the trial's jitter of up to 5 mm
+    per axis, as evaluation_set keeps them from the training boxes); both are reproducible."""
+    from snnrl.demo_ddpg import workspace_placement
+    from snnrl.placements import EVAL_SEPARATION, workspace_set
+    boxes = [p["box"][:2] for p in TASK.evaluation]
+    assert TASK.low_starts == workspace_set(TASK.stream, 8, TASK.evaluation)
+    assert workspace_set(TASK.stream, 3, TASK.evaluation) == TASK.low_starts[:3]
+    rng = np.random.default_rng(0)
+    drawn = [workspace_placement(TASK, rng) for _ in range(200)] + list(TASK.low_starts)
+    for p in drawn:
+        assert min(math.dist(p["box"][:2], b) for b in boxes) >= EVAL_SEPARATION - 0.005 * math.sqrt(2)
+        assert p["start"][1] > p["box"][1] and math.dist(p["goal"], p["box"][:2]) > 0.14
+    assert len({p["box"] for p in drawn}) == len(drawn)            # not the training placements again
+    training = replace(TASK.trainer, workspace=1.0, restart_prob=0.0)(TASK, 5)
+    starts = [training.start(TASK.train[0], k, 10) for k in range(5)]
+    assert all(s != TASK.train[0] and s["box"] not in [t["box"] for t in TASK.train] for s in starts)
+
+
+def filled_learner(agent, critic_warmup=0):
+    rng = np.random.default_rng(4)
+    actor = make_actor(agent, 10, 3, Protocol(actor_hidden=(32,)), rng)
+    cfg = DDPGConfig(critic_hidden=(16,), batch_size=16, warmup_steps=0, policy_delay=1)
+    learner = DemoDDPG(actor, 10, 3, cfg, rng, demo_batch=8, bc_weight=10.0, critic_warmup=critic_warmup)
+    obs = rng.uniform(-1, 1, (64, 10)).astype(np.float32)
+    labels = np.clip(obs[:, :3] * 0.8, -1, 1).astype(np.float32)   # a policy the actor can copy
+    for o, a in zip(obs, labels):
+        learner.add_demo(o, a, 0.0, o, False, a)
+        learner.buffer.add(o, a, 0.0, o, False)
+    return learner, obs, labels
+
+
+@pytest.mark.parametrize("agent", ["hybrid", "ddpg"])
+def test_pretraining_clones_the_demonstrations_and_sets_the_target(agent):
+    learner, obs, labels = filled_learner(agent)
+    before = float(bc_loss(learner.actor(obs), labels, np.ones(64)).data)
+    learner.pretrain(150, 16, 3e-3)
+    after = float(bc_loss(learner.actor(obs), labels, np.ones(64)).data)
+    assert after < 0.5 * before and learner.actor_opt.lr == learner.config.actor_lr
+    target, actor = learner.target_actor.state_dict(), learner.actor.state_dict()
+    assert all(np.array_equal(target[k].data, actor[k].data) for k in actor)
+
+
+def test_critic_warmup_holds_the_actor_while_the_critics_learn():
+    learner, *_ = filled_learner("ddpg", critic_warmup=3)
+    actor0 = weights(learner.actor)
+    critic0 = weights(learner.critics[0])
+    for _ in range(3):
+        learner.update(*learner.buffer.sample(16, learner.rng))
+    assert all(np.array_equal(actor0[k], v.data) for k, v in learner.actor.state_dict().items())
+    assert not all(np.array_equal(critic0[k], v.data) for k, v in learner.critics[0].state_dict().items())
+    learner.update(*learner.buffer.sample(16, learner.rng))           # the fourth: the actor learns
+    assert not all(np.array_equal(actor0[k], v.data) for k, v in learner.actor.state_dict().items())
+
+
+def weights(net):
+    return {k: t.data.copy() for k, t in net.state_dict().items()}

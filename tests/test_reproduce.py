@@ -159,6 +159,14 @@ def test_a_checkpoint_made_under_other_env_settings_or_configurations_is_not_res
         load_training(paths["reach"], Protocol())
     load_training(paths["transfer"], Protocol())
     monkeypatch.undo()
+    learned = TASKS["end_to_end_learned"]              # a task's own trainer (registry.Task.trainer)
+    result = {"task": learned.name, "agent": "ddpg", "seed": 0, "best_actor": state, "final_actor": state}
+    save_training(tmp_path / "learned.npz", result, Protocol())
+    monkeypatch.setitem(TASKS, learned.name, replace(learned, trainer=replace(learned.trainer, bc_weight=1.0)))
+    with pytest.raises(ValueError, match=r"trained with other settings \(trainer\)"):
+        load_training(tmp_path / "learned.npz", Protocol())
+    load_training(paths["reach"], Protocol())           # a task without a trainer: no such key
+    monkeypatch.undo()
 
 
 def test_progress_lines_are_written_whole(monkeypatch):

@@ -388,8 +388,9 @@ def write_report(path, metrics, figures, command):
         "has none). Time: simulated "
         "seconds from the episode's start to success, μ ± σ over successful trials (design §2.8). "
         "Each row evaluates, per seed, the weights of the best noise-free check on the training "
-        "environments during training (as Tang et al. did; in reach, ties go to the better check on "
-        "low starts over the training boxes, the task's low_starts); \"final weights\" the weights at the "
+        "environments during training (as Tang et al. did; ties go to the better check on the task's "
+        "low_starts: in reach low starts over the training boxes, in end_to_end_learned placements over "
+        "the workspace); \"final weights\" the weights at the "
         "end of training. \"The paper's algorithm\" is plain DDPG (Lillicrap et al.), as the paper "
         "and Tang et al. train; the default adds TD3's stabilisers (design §6).", "",
         results_tables(metrics),
