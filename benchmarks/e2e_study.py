@@ -22,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from snnrl.registry import register                                  # noqa: E402
-from snnrl.placements import workspace_set                            # noqa: E402
+from snnrl.placements import workspace_set                           # noqa: E402
 from snnrl.tasks import TASKS                                        # noqa: E402
 
 import tune                                                          # noqa: E402

@@ -28,11 +28,11 @@ EVAL_SEPARATION = 0.05      # evaluation boxes at least this far from training b
 # task, so the best-check actors also meet placements drawn over the whole workspace
 # from a seed of their own (not the evaluation, tuning or validation seeds).
 GENERALISATION_SEED = 20231303
+GENERALISATION_SIZE = 100
 # Placements over the workspace that a training checks on (end_to_end_learned's
 # tie-breaking checks, design §16) are drawn from a seed of their own, every box
 # EVAL_SEPARATION from each evaluation box.
 WORKSPACE_SEED = 20231118
-GENERALISATION_SIZE = 100
 # Low starts over the training boxes: the gripper started lower, at the same x, this far
 # above the box. Nothing trains on them; they only break ties among the checks that share
 # the best training-environment success (design §6, experiments.check_order): many checks

@@ -1,6 +1,7 @@
 """end_to_end_learned: the environment's API, the demonstrator, restarts along it, the
 shaping's telescoping sum, the Q-filtered BC loss (its gradient and its pull on either
-actor), and a short training's determinism through experiments.train."""
+actor), the pretraining and the critic warm-up, the placements over the workspace, and a
+short training's determinism through experiments.train."""
 
 import math
 from dataclasses import replace
