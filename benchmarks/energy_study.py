@@ -33,6 +33,7 @@ import sys                                                   # noqa: E402
 import time                                                  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor, as_completed  # noqa: E402
 from pathlib import Path                                     # noqa: E402
+from typing import NamedTuple                                # noqa: E402
 
 import numpy as np                                           # noqa: E402
 
@@ -64,34 +65,79 @@ def agent_of_kind(kind):
     raise ValueError(f"the first comparison has no agent of kind {kind!r}")
 
 
+class Cell(NamedTuple):
+    """A cell of the grid: kind, hidden width, T (spiking), spike penalty, pruned share."""
+    kind: str
+    width: int
+    timesteps: int = None
+    penalty: float = 0.0
+    prune: int = 0
+
+
 def parse_cell(text):
-    """"spiking-64-5" -> ("spiking", 64, 5); "mlp-64" -> ("mlp", 64, None)."""
+    """"spiking-64-5" -> Cell("spiking", 64, 5); "mlp-64" -> Cell("mlp", 64). Suffixes:
+    "-p<w>" trains with spike_penalty w (spiking only); "-x<k>" evaluates the trained cell
+    with the k% smallest-magnitude weights of each layer pruned (no training of its own)."""
     parts = text.split("-")
     try:
-        if parts[0] == "spiking" and len(parts) == 3:
-            return "spiking", int(parts[1]), int(parts[2])
-        if parts[0] == "mlp" and len(parts) == 2:
-            return "mlp", int(parts[1]), None
+        extra = {}
+        for part in parts[3 if parts[0] == "spiking" else 2:]:
+            if part[:1] == "p" and parts[0] == "spiking":
+                extra["penalty"] = float(part[1:])
+            elif part[:1] == "x" and 0 < int(part[1:]) < 100:
+                extra["prune"] = int(part[1:])
+            else:
+                raise ValueError(part)
+        if parts[0] == "spiking" and len(parts) >= 3:
+            return Cell("spiking", int(parts[1]), int(parts[2]), **extra)
+        if parts[0] == "mlp" and len(parts) >= 2:
+            return Cell("mlp", int(parts[1]), **extra)
     except ValueError:
         pass
-    raise argparse.ArgumentTypeError(f"a cell is spiking-<width>-<T> or mlp-<width>, got {text!r}")
+    raise argparse.ArgumentTypeError(f"a cell is spiking-<width>-<T>[-p<penalty>][-x<pruned %>] or "
+                                     f"mlp-<width>[-x<pruned %>], got {text!r}")
+
+
+def trained_cell(cell):
+    """The cell whose checkpoint `cell` evaluates: itself without the pruning suffix."""
+    return "-".join(part for part in cell.split("-") if part[:1] != "x")
 
 
 def cell_protocol(cell):
-    kind, width, timesteps = parse_cell(cell)
-    changes = {"actor_hidden": (width, width)}
-    if timesteps:
-        changes["timesteps"] = timesteps
+    c = parse_cell(cell)
+    changes = {"actor_hidden": (c.width, c.width)}
+    if c.timesteps:
+        changes["timesteps"] = c.timesteps
+    if c.penalty:
+        changes["ddpg"] = {"spike_penalty": c.penalty}
     return ablation_protocol(Protocol(), changes)
 
 
 def checkpoint_path(models, task, cell, seed):
-    return Path(models) / f"{task}-{cell}-seed{seed}.npz"
+    return Path(models) / f"{task}-{trained_cell(cell)}-seed{seed}.npz"
+
+
+def result_path(models, task, cell, seed):
+    return Path(models) / f"{task}-{cell}-seed{seed}.json"
+
+
+def prune(actor, percent):
+    """Zero the `percent`% smallest-magnitude weights of each layer (biases kept): a pruned
+    synapse is neither stored nor read (Han et al. 2015, magnitude pruning)."""
+    for layer in actor.layers:
+        w = layer.weight.data
+        w[np.abs(w) < np.percentile(np.abs(w), percent)] = 0.0
+    return actor
+
+
+def fan_outs(actor):
+    """Per layer, the nonzero weights of each input neuron (its synapses that cost a read)."""
+    return [np.count_nonzero(layer.weight.data, axis=1).tolist() for layer in actor.layers]
 
 
 def train_job(job):
     task, cell, seed, path = job
-    agent, protocol = agent_of_kind(parse_cell(cell)[0]), cell_protocol(cell)
+    agent, protocol = agent_of_kind(parse_cell(cell).kind), cell_protocol(cell)
     say(f"[{task} {cell} seed {seed}] training")
     result = train(task, agent, seed, protocol)
     save_training(path, result, protocol)
@@ -118,17 +164,19 @@ def measure(task, actor, seed):
 
 def evaluate_job(job):
     task, cell, seed, path = job
-    kind = parse_cell(cell)[0]
+    c = parse_cell(cell)
     actor, _ = actor_from_checkpoint(path, rng=seed)
+    if c.prune:
+        prune(actor, c.prune)
     out = {"task": task, "cell": cell, "seed": seed, "commit": code_version(), "date": time.strftime("%Y-%m-%d"),
-           "float": measure(task, actor, seed)}
-    if kind == "spiking":
+           "float": measure(task, actor, seed), "fan_outs": fan_outs(actor) if c.prune else None}
+    if c.kind == "spiking":
         integer = fx.quantise(actor, 8)
         out["int8"] = {**measure(task, integer, seed), "bias_sops": integer.bias_sops()}
     else:
         observations = int_mlp.calibration_observations(task, actor, np.random.default_rng([seed, 8]))
         out["int8"] = measure(task, int_mlp.quantise_mlp(actor, 8, observations), seed)
-    path.with_suffix(".json").write_text(json.dumps(out))
+    write_atomic(result_path(path.parent, task, cell, seed), json.dumps(out))
     say(f"[{task} {cell} seed {seed}] success {np.mean(out['float']['success']):.3f} float, "
         f"{np.mean(out['int8']['success']):.3f} at 8 bits")
     return job
@@ -136,20 +184,29 @@ def evaluate_job(job):
 
 # ---- report: the table and the Pareto figure -------------------------------------------
 
-def cell_counts(cell, task, per_layer, bias_sops=0.0):
-    """spiking_counts() or deep_counts() of a cell's counts per layer (mean over seeds)."""
-    kind, width, timesteps = parse_cell(cell)
+def cell_counts(cell, task, per_layer, bias_sops=0.0, synapses=None):
+    """spiking_counts() or deep_counts() of a cell's counts per layer (mean over seeds);
+    `synapses`, a pruned cell's nonzero weights per input neuron per layer (mean over
+    seeds): each input's operations are its count times its synapses, not the layer width."""
+    c = parse_cell(cell)
     protocol = cell_protocol(cell)
     env = make_env(task)
-    if kind == "spiking":
-        sizes = (2 * env.obs_dim, width, width, len(per_layer[-1]))
+    if c.kind == "spiking":
+        sizes = (2 * env.obs_dim, c.width, c.width, len(per_layer[-1]))
         readout = len(per_layer[-1]) if protocol.decoding == "population" else 0
-        counts = spiking_counts(sizes, timesteps, per_layer, readout)
-        chip = chip_energy(sizes, timesteps, [np.asarray(c)[None, :] for c in per_layer], readout, bias_sops)
+        counts = spiking_counts(sizes, c.timesteps, per_layer, readout)
+        chip = chip_energy(sizes, c.timesteps, [np.asarray(n)[None, :] for n in per_layer], readout, bias_sops)
         counts["chip_J"] = chip["energy_loihi_bias_axons_J"]
+        if synapses is not None:   # the chip's figure stays the dense one: an upper bound
+            counts["sops"] = float(sum(np.dot(n, f) for n, f in zip(per_layer, synapses)))
+            counts["parameters"] = float(sum(np.sum(f) for f in synapses) + sum(sizes[1:]))
         return counts
-    counts = deep_counts((env.obs_dim, width, width, env.act_dim), per_layer)
+    sizes = (env.obs_dim, c.width, c.width, env.act_dim)
+    counts = deep_counts(sizes, per_layer)
     counts["chip_J"] = mcu_energy(counts)
+    if synapses is not None:
+        counts["effective_macs"] = float(sum(np.dot(n, f) for n, f in zip(per_layer, synapses)))
+        counts["parameters"] = float(sum(np.sum(f) for f in synapses) + sum(sizes[1:]))
     return counts
 
 
@@ -165,7 +222,11 @@ def summarise_cell(results):
         per_layer = [np.mean([np.asarray(r[precision]["counts"][l]) for r in results], axis=0)
                      for l in range(len(results[0][precision]["counts"]))]
         bias = float(np.mean([r[precision].get("bias_sops", 0.0) for r in results]))
-        row[f"counts_{precision}"] = cell_counts(cell, task, per_layer, bias)
+        synapses = None
+        if results[0].get("fan_outs"):
+            synapses = [np.mean([np.asarray(r["fan_outs"][l]) for r in results], axis=0)
+                        for l in range(len(results[0]["fan_outs"]))]
+        row[f"counts_{precision}"] = cell_counts(cell, task, per_layer, bias, synapses)
     f, i = row["counts_float"], row["counts_int8"]
     row["ops"] = f["sops"] if f["kind"] == "spiking" else f["effective_macs"]
     for name in ACCOUNTINGS:
@@ -180,8 +241,9 @@ KIND_WORDS = {"spiking": "spiking", "mlp": "deep"}
 
 
 def label(cell):
-    kind, width, timesteps = parse_cell(cell)
-    return f"{KIND_WORDS[kind]} {width}-{width}" + (f", T={timesteps}" if timesteps else "")
+    c = parse_cell(cell)
+    return (f"{KIND_WORDS[c.kind]} {c.width}-{c.width}" + (f", T={c.timesteps}" if c.timesteps else "")
+            + (f", penalty {c.penalty:g}" if c.penalty else "") + (f", {c.prune}% pruned" if c.prune else ""))
 
 
 def interval_text(ci):
@@ -291,7 +353,8 @@ def main(argv=None):
         parse_cell(cell)
     Path(args.models).mkdir(parents=True, exist_ok=True)
     if args.phase in ("train", "all"):
-        jobs = [(t, c, s, checkpoint_path(args.models, t, c, s)) for c in cells for s in args.seeds
+        trained = list(dict.fromkeys(trained_cell(c) for c in cells))
+        jobs = [(t, c, s, checkpoint_path(args.models, t, c, s)) for c in trained for s in args.seeds
                 for t in tasks]
         jobs = [j for j in jobs if not j[3].exists()]
         say(f"[study] {len(jobs)} trainings on {args.jobs} processes ({code_version()})")
@@ -299,14 +362,14 @@ def main(argv=None):
     if args.phase in ("evaluate", "all"):
         jobs = [(t, c, s, checkpoint_path(args.models, t, c, s)) for c in cells for s in args.seeds
                 for t in tasks]
-        jobs = [j for j in jobs if j[3].exists() and not j[3].with_suffix(".json").exists()]
+        jobs = [j for j in jobs if j[3].exists() and not result_path(args.models, *j[:3]).exists()]
         say(f"[study] {len(jobs)} evaluations on {args.jobs} processes")
         run_pool(evaluate_job, jobs, args.jobs)
     if args.phase in ("report", "all"):
         rows, missing = [], []
         for task in tasks:
             for cell in cells:
-                found = [checkpoint_path(args.models, task, cell, s).with_suffix(".json") for s in args.seeds]
+                found = [result_path(args.models, task, cell, s) for s in args.seeds]
                 results = [json.loads(p.read_text()) for p in found if p.exists()]
                 if len(results) < len(args.seeds):
                     missing.append(f"{task} {cell} ({len(results)} of {len(args.seeds)} seeds)")

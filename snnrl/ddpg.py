@@ -20,6 +20,7 @@ from snnrl.optim import Adam, flatten
 from snnrl.validate import at_least, check_fields, fraction, positive_int, whole, widths
 
 # The four options that make TD3 of DDPG, switched off (`DDPGConfig.plain()`).
+LATER_OPTIONS = {"spike_penalty": 0.0}   # DDPGConfig fields added later, with their "off" value
 PLAIN = dict(twin_critics=False, target_noise=0.0, policy_delay=1, preact_penalty=0.0)
 
 
@@ -68,6 +69,9 @@ class DDPGConfig:
     preact_penalty: float = 0.2
     """weight of mean(z^2) on the actor's pre-activation z (DDPG._actor_step), which keeps
     a tanh or the output neurons out of saturation (*)"""
+    spike_penalty: float = 0.0
+    """weight of the actor's mean `activity` in its loss (a spiking actor's synaptic
+    operations over their dense count, lif.stbp): a rate regulariser (design §9); 0 = off"""
 
     def __post_init__(self):
         check_fields(self, {
@@ -75,7 +79,7 @@ class DDPGConfig:
             "noise_theta": (lambda v: at_least(0)(v) and v <= 1, "in [0, 1]"),
             **{name: (at_least(0), "a number >= 0") for name in (   # a zero lr freezes a net
                 "actor_lr", "critic_lr", "noise_start", "noise_end", "target_noise",
-                "target_noise_clip", "preact_penalty")},
+                "target_noise_clip", "preact_penalty", "spike_penalty")},
             **{name: (positive_int, "a positive integer") for name in ("batch_size", "buffer_size",
                                                                           "policy_delay")},
             **{name: (whole, "an integer >= 0") for name in ("warmup_steps", "noise_decay_steps")},
@@ -91,7 +95,10 @@ class DDPGConfig:
         return cls(**{**PLAIN, **overrides})
 
     def to_dict(self):
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        """The settings as a checkpoint records them; an option added later is recorded
+        only when it is on (LATER_OPTIONS), so the checkpoints made before it stay valid."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()
+                if not (k in LATER_OPTIONS and v == LATER_OPTIONS[k])}
 
 
 class ReplayBuffer:
@@ -134,6 +141,15 @@ def actor_loss_composed(critic, obs, action, z=None, penalty=0.0):
     loss = -critic(obs, action).mean()
     if penalty > 0 and z is not None:
         loss = loss + penalty * (z * z).mean()
+    return loss
+
+
+def activity_cost(loss, actor, weight):
+    """loss + weight * mean(actor.activity), the rate regulariser of design §9 (Sorbaro et
+    al. 2020): unchanged if the weight is 0 or the actor reports no activity."""
+    activity = getattr(actor, "activity", None)
+    if weight > 0 and activity is not None:
+        loss = loss + activity.mean() * weight
     return loss
 
 
@@ -306,7 +322,8 @@ class DDPG:
     def _actor_step(self, obs):
         """L = -Q(s, mu(s)) (Eq. 1), plus preact_penalty * mean(z^2) on the actor's
         pre-activation z: the pre-tanh output of a deep actor or of a population readout;
-        for rate decoding, the output neurons' mean voltage minus V_th (lif.SpikingActor).
+        for rate decoding, the output neurons' mean voltage minus V_th (lif.SpikingActor);
+        plus spike_penalty * mean(activity) if the actor reports an activity (design §9).
         The critic is a constant here (actor_loss() fused; composed, its gradient is off)."""
         critic_params = self.critics[0].parameters()
         _set_requires_grad(critic_params, False)
@@ -315,6 +332,7 @@ class DDPG:
             action = self.actor(obs)
             z = getattr(self.actor, "preactivation", None)
             loss = actor_loss(self.critics[0], obs, action, z, self.config.preact_penalty)
+            loss = activity_cost(loss, self.actor, self.config.spike_penalty)
             loss.backward()
             self.actor_opt.step()
         finally:

@@ -9,7 +9,7 @@ Per update, N_R transitions from the replay buffer and N_D from the demonstratio
 form one batch; the critics learn the TD error on all of it (snnrl.ddpg), and the actor
 
     L = -Q(s, mu(s))                                        over all N_R + N_D rows (Eq. 1)
-      + preact_penalty mean(z^2)                            (snnrl.ddpg)
+      + preact_penalty mean(z^2) + spike_penalty mean(activity)   (snnrl.ddpg)
       + bc_weight / N_D sum_demo ||mu(s_i) - a_i||^2 1[Q(s_i, a_i) > Q(s_i, mu(s_i))]
 
 The loss is composed of snnrl.autograd primitives, so it back-propagates through the
@@ -21,7 +21,7 @@ DART: Laskey et al. 2017): the critic learns from what was done, the actor copie
 import numpy as np
 
 from snnrl.autograd import Tensor, no_grad
-from snnrl.ddpg import DDPG, ReplayBuffer, _set_requires_grad
+from snnrl.ddpg import DDPG, ReplayBuffer, _set_requires_grad, activity_cost
 
 
 def bc_loss(actions, labels, keep):
@@ -108,6 +108,7 @@ class DemoDDPG(DDPG):
             z = getattr(self.actor, "preactivation", None)
             if cfg.preact_penalty > 0 and z is not None:
                 loss = loss + cfg.preact_penalty * (z * z).mean()
+            loss = activity_cost(loss, self.actor, cfg.spike_penalty)
             keep = np.ones(len(labels), np.float32)
             if self.q_filter:                                          # Nair et al.'s Q-filter
                 with no_grad():

@@ -83,15 +83,27 @@ def spike(v, ramp=False):
     return op(out, (v,), lambda g: (g * surrogate(v.data),))
 
 
-def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=False, record=None):
-    """The rate [B, n_out] (and, `with_voltage`, the mean voltage - V_th) of the LIF layers
-    with parameters [W_0, b_0, W_1, b_1, ...] for input spikes [T, B, n_in], step by step
-    from autograd primitives: slow, the reference that stbp() below is checked against.
-    `record`, a list, receives each layer's spike arrays [T, B, n], as stbp()'s does."""
+def activity_weights(params, timesteps):
+    """Per hidden layer, the synaptic operations one spike of it causes (the next layer's
+    width) over the dense count sum_l T n_l fan_out_l: the weights of stbp()'s activity."""
+    widths = [W.shape[1] for W in params[0::2]]
+    fan_outs = widths[1:]
+    dense = timesteps * sum(n * f for n, f in zip(widths[:-1], fan_outs))
+    return [f / dense for f in fan_outs]
+
+
+def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=False, record=None,
+                 with_activity=False):
+    """The rate [B, n_out] (and, `with_voltage`, the mean voltage - V_th; `with_activity`,
+    the hidden layers' activity) of the LIF layers with parameters [W_0, b_0, W_1, b_1, ...]
+    for input spikes [T, B, n_in], step by step from autograd primitives: slow, the
+    reference that stbp() below is checked against. `record`, a list, receives each
+    layer's spike arrays [T, B, n], as stbp()'s does."""
     x_t = [Tensor(s) for s in spikes]
     layer_spikes = [np.asarray(spikes)]
     T = len(x_t)
-    for W, b in zip(params[0::2], params[1::2]):
+    weights, activity = activity_weights(params, T), 0.0
+    for layer, (W, b) in enumerate(zip(params[0::2], params[1::2])):
         c = v = o = Tensor(np.zeros((spikes.shape[1], W.shape[1]), W.dtype))
         out_t, v_sum = [], 0.0
         for x in x_t:
@@ -103,13 +115,20 @@ def run_composed(spikes, params, detach_reset=False, ramp=False, with_voltage=Fa
             v_sum = v + v_sum
         x_t = out_t
         layer_spikes.append(np.stack([o.data for o in out_t]))
+        if layer < len(weights):   # a hidden layer: each spike costs fan_out synaptic operations
+            for o in out_t:
+                activity = o.sum(axis=1, keepdims=True) * weights[layer] + activity
     if record is not None:
         record[:] = layer_spikes
     total = x_t[0]
     for o in x_t[1:]:
         total = total + o
-    rate = total * (1.0 / T)
-    return concat([rate, v_sum * (1.0 / T) - V_TH], axis=1) if with_voltage else rate
+    outputs = [total * (1.0 / T)]
+    if with_voltage:
+        outputs.append(v_sum * (1.0 / T) - V_TH)
+    if with_activity:
+        outputs.append(activity)
+    return concat(outputs, axis=1) if len(outputs) > 1 else outputs[0]
 
 
 # ---- the same, fused for speed: one LIF layer over T steps, its STBP backward ------
@@ -186,12 +205,16 @@ def lif_backward(grad_spikes, voltage, spikes, detach_reset=False, grad_voltage=
     return grad_current
 
 
-def stbp(spikes, params, detach_reset=False, ramp=False, record=None, with_voltage=False):
+def stbp(spikes, params, detach_reset=False, ramp=False, record=None, with_voltage=False,
+         with_activity=False):
     """Fused op: the firing rate [B, n_out] of the last layer, count / T, for input spikes
     [T, B, n_in] through the LIF layers with parameters [W_0, b_0, W_1, b_1, ...].
     `with_voltage=True` appends the last layer's mean voltage over T minus V_th, so
     [B, 2 n_out]: the "pre-activation" whose saturation (a silent or always-firing output
     neuron, out of the surrogate window) stops the gradient, as a tanh's does.
+    `with_activity=True` appends one column: the synaptic operations the hidden layers'
+    spikes cause, over their dense count (activity_weights()), which a loss can penalise
+    (a rate regulariser, design §9); its gradient adds a constant to each hidden dL/do_t.
 
     Forward layer by layer (each layer's input for all T steps is one matmul); the vjp
     runs lif_backward() top-down, with the spatial gradient dL/do^{l-1} = dL/dI W^T and
@@ -213,13 +236,20 @@ def stbp(spikes, params, detach_reset=False, ramp=False, record=None, with_volta
         record[:] = [spikes] + outputs
     out = x.sum(axis=0) * (1.0 / T)                          # rate = count / T
     n_out = out.shape[1]
+    columns = [out]
     if with_voltage:
-        out = np.concatenate([out, voltages[-1].mean(axis=0) - V_TH], axis=1)
+        columns.append(voltages[-1].mean(axis=0) - V_TH)
+    weights = activity_weights(params, T)
+    if with_activity:   # sum_l w_l sum_t sum_i o^l_t,i over the hidden layers
+        activity = sum(o.sum(axis=(0, 2)) * w for o, w in zip(outputs, weights))
+        columns.append(np.asarray(activity, out.dtype).reshape(B, 1))
+    out = np.concatenate(columns, axis=1) if len(columns) > 1 else out
 
     def vjp(g):
         grads = [None] * len(params)
         grad_spikes = np.broadcast_to(g[:, :n_out] * (1.0 / T), x.shape)   # d rate / d o_t = 1/T
-        grad_voltage = g[:, n_out:] * (1.0 / T) if with_voltage else None  # d mean v / d v_t
+        grad_voltage = g[:, n_out:2 * n_out] * (1.0 / T) if with_voltage else None  # d mean v / d v_t
+        g_activity = g[:, -1:] if with_activity and g[:, -1].any() else None   # unused: no pass
         for l in reversed(range(len(voltages))):
             W = params[2 * l].data
             grad_current = lif_backward(grad_spikes, voltages[l], outputs[l], detach_reset,
@@ -229,6 +259,8 @@ def stbp(spikes, params, detach_reset=False, ramp=False, record=None, with_volta
             grads[2 * l + 1] = flat.sum(axis=0)                      # dL/db = sum_t dL/dI_t
             if l > 0:
                 grad_spikes = (flat @ W.T).reshape(inputs[l].shape)  # dL/do^{l-1}_t, spatial
+                if g_activity is not None:                           # + d activity / d o^{l-1}_t
+                    grad_spikes += g_activity * weights[l - 1]
         return grads
     return op(out, params, vjp)
 
@@ -271,6 +303,7 @@ class SpikingActor:
             self.decoder_bias = Tensor(self.rng.uniform(-bound, bound, self.act_dim).astype(dtype), True)
         self.last_spikes = []  # each layer's spikes [T, B, n] of the last call, input first
         self.preactivation = None  # last call: rate, output mean voltage - V_th; population, pre-tanh
+        self.activity = None  # last call: [B, 1] hidden synaptic operations over their dense count
 
     def encode(self, obs):
         """Observations [B, obs_dim] in [-1, 1] -> input spikes [T, B, 2 obs_dim]."""
@@ -290,17 +323,19 @@ class SpikingActor:
         params = [p for layer in self.layers for p in layer.parameters()]
         rate_only = self.decoding == "population"
         if fused:
-            out = stbp(spikes, params, self.detach_reset, record=self.last_spikes, with_voltage=not rate_only)
+            out = stbp(spikes, params, self.detach_reset, record=self.last_spikes,
+                       with_voltage=not rate_only, with_activity=True)
         else:
             out = run_composed(spikes, params, self.detach_reset, with_voltage=not rate_only,
-                               record=self.last_spikes)
+                               record=self.last_spikes, with_activity=True)
         n = self.act_dim * self.population
+        self.activity = out[:, -1:]   # the hidden layers' synaptic operations / dense (stbp)
         if self.decoding == "rate":
             # the output neurons' mean voltage - V_th plays the pre-activation: kept near
             # the surrogate window by DDPG's preact_penalty, a silent neuron stays trainable
-            self.preactivation = out[:, n:]
+            self.preactivation = out[:, n:2 * n]
             return out[:, :n] * 2.0 - 1.0                      # action = 2 count/T - 1
-        groups = out.reshape(-1, self.act_dim, self.population)
+        groups = out[:, :n].reshape(-1, self.act_dim, self.population)
         self.preactivation = (groups * self.decoder_weight).sum(axis=-1) + self.decoder_bias
         return self.preactivation.tanh()                       # PopSAN's readout
 
