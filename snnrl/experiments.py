@@ -34,6 +34,19 @@ def plain_variants(agents=None):
     return {f"{a}-plain": a for a in agents if algorithm_of(AGENTS[a]) is DDPG_ALGORITHM}
 
 
+# The energy-aware spiking actor (design §9), trained beside the default on the tasks declared
+# `lean`: the smallest layers that solve them and the spike penalty, chosen on tuning seeds
+# (docs/energy.md); the other settings are the default's.
+LEAN = {"actor_hidden": (32, 32), "ddpg": {"spike_penalty": 20.0}}
+
+
+def lean_variants(agents=None):
+    """The energy-aware variant of each spiking agent that DDPG trains: {label: agent}."""
+    agents = agents or AGENTS
+    return {f"{a}-lean": a for a in agents
+            if AGENTS[a].kind == "spiking" and algorithm_of(AGENTS[a]) is DDPG_ALGORITHM}
+
+
 WHITE_NOISE = {"noise_theta": 0.0, "noise_start": 0.5}         # the former default noise
 # Variants trained beside the main agents (reproduce.py --ablations):
 # label -> (task, agent, changes for ablation_protocol)

@@ -125,6 +125,9 @@ class Task:
     """also evaluate on placements.GENERALISATION_SIZE placements over the workspace (design §13)"""
     plain: bool = False
     """also train the paper's algorithm (plain DDPG) beside the default, row "<name>_plain" """
+    lean: bool = False
+    """also train (a chain: evaluate) the energy-aware spiking actor beside the default, row
+    "<name>_lean" (experiments.LEAN; design §9)"""
     table: str = None
     """the table the task is a row of (None: a table of its own)"""
     caption: str = ""

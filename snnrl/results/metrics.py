@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 
-from snnrl.experiments import AGENTS, COMPARISONS, agent_protocol, summarise
+from snnrl.experiments import AGENTS, COMPARISONS, LEAN, ablation_protocol, agent_protocol, summarise
 from snnrl.placements import is_low_start
 from snnrl.results import stats
 from snnrl.fixed_point import pool_mismatch
@@ -20,9 +20,16 @@ from snnrl.tasks import TASKS, make_env
 
 
 def table_keys():
-    """The rows of the tables, in declaration order: every task, and "<task>_plain" (the
-    paper's algorithm) after each task declared `plain`."""
-    return [key for name, task in TASKS.items() for key in (name, f"{name}_plain")[:1 + task.plain]]
+    """The rows of the tables, in declaration order: every task, "<task>_plain" (the paper's
+    algorithm) after each task declared `plain`, "<task>_lean" (the energy-aware spiking
+    actor) after each declared `lean`."""
+    return [key for name, task in TASKS.items() for key, wanted in
+            ((name, True), (f"{name}_plain", task.plain), (f"{name}_lean", task.lean)) if wanted]
+
+
+def row_task(key):
+    """The task of a table key: "reach" of "reach", "reach_plain" and "reach_lean"."""
+    return key.removesuffix("_plain").removesuffix("_lean")
 
 
 REFERENCE_SPEED = 12_000        # reach control steps/s on one core that the budget is stated at
@@ -207,27 +214,32 @@ def pooled_counts(evaluations, key):
                   for l in range(len(counts[0]))], "actions": actions}
 
 
-def like_for_like_metrics(rows, fixed_runs, metrics, protocol):
-    """The like-for-like accountings of design §9 on the energy task (energy.like_for_like):
-    fp32 from the evaluations' counts (mean over seeds, as the energy entry's), int8 from
-    the 8-bit evaluations' (pooled by actions), Loihi's figure from the 8-bit spiking actors'
-    own spikes (their bias axons included) against the deep actor on a microcontroller;
-    None without both kinds' counts."""
-    task, c = energy_task(), COMPARISONS[0] if COMPARISONS else None
+def like_for_like_metrics(rows, fixed_runs, metrics, protocol, task=None, variant=None):
+    """The like-for-like accountings of design §9 on `task` (None: the energy task;
+    energy.like_for_like): fp32 from the evaluations' counts (mean over seeds, as the energy
+    entry's), int8 from the 8-bit evaluations' (pooled by actions), Loihi's figure from the
+    8-bit spiking actors' own spikes (their bias axons included) against the deep actor on a
+    microcontroller; None without both kinds' counts. `variant` (suffix, protocol): the
+    comparison's spiking agent as the variant of rows "<task>_<suffix>" (the energy-aware
+    actor, suffix "lean") against the default deep actor."""
+    task, c = task or energy_task(), COMPARISONS[0] if COMPARISONS else None
     if task is None or c is None or (AGENTS[c.treatment].kind, AGENTS[c.baseline].kind) != ("spiking", "mlp"):
         return None
     env = make_env(task)
+    suffix, variant_protocol = variant or (None, protocol)
+    s_key = f"{task}_{suffix}" if suffix else task
+    s_label = f"{c.treatment}-{suffix}" if suffix else c.treatment
 
-    def float_counts(agent, key):
-        extras = [r["extra"][key] for r in rows.get((task, agent), []) if r["extra"].get(key)]
+    def float_counts(key, agent, counted):
+        extras = [r["extra"][counted] for r in rows.get((key, agent), []) if r["extra"].get(counted)]
         return [np.mean([np.asarray(e[l]) for e in extras], axis=0) for l in range(len(extras[0]))] if extras else None
 
-    def integer_counts(agent, key):
-        runs = [r for k, r in fixed_runs.items() if k[1] == task and k[2] == f"{agent}-8bit"]
-        pooled = pooled_counts([a for r in runs for a in r["extra"]["integer_actors"]], key)
-        return pooled and pooled[key]
+    def integer_counts(label, counted):
+        runs = [r for k, r in fixed_runs.items() if k[1] == task and k[2] == f"{label}-8bit"]
+        pooled = pooled_counts([a for r in runs for a in r["extra"]["integer_actors"]], counted)
+        return pooled and pooled[counted]
 
-    s_own, d_own = agent_protocol(c.treatment, protocol), agent_protocol(c.baseline, protocol)
+    s_own, d_own = agent_protocol(c.treatment, variant_protocol), agent_protocol(c.baseline, protocol)
     deep_sizes = (env.obs_dim,) + tuple(d_own.actor_hidden) + (env.act_dim,)
 
     def spiking_of(per_layer):
@@ -235,19 +247,47 @@ def like_for_like_metrics(rows, fixed_runs, metrics, protocol):
         readout = len(per_layer[-1]) if s_own.decoding == "population" else 0
         return spiking_counts(sizes, s_own.timesteps, per_layer, readout)
 
-    spikes, nonzero = float_counts(c.treatment, "spikes_per_action"), float_counts(c.baseline, "nonzero_per_action")
+    spikes = float_counts(s_key, c.treatment, "spikes_per_action")
+    nonzero = float_counts(task, c.baseline, "nonzero_per_action")
     if spikes is None or nonzero is None:
         return None
-    spikes_8, nonzero_8 = integer_counts(c.treatment, "spikes_per_action"), integer_counts(c.baseline,
-                                                                                             "nonzero_per_action")
-    chip = metrics.get("fixed_point", {}).get(task, {}).get("8", {}).get("energy")
-    loihi = chip["energy_loihi_bias_axons_J"] if chip else metrics.get("energy", {}).get(c.treatment, {}).get(
-        "energy_loihi_J")
+    spikes_8, nonzero_8 = integer_counts(s_label, "spikes_per_action"), integer_counts(c.baseline,
+                                                                                        "nonzero_per_action")
+    fixed = metrics.get("energy_aware", {}).get(task) if suffix else metrics.get("fixed_point", {}).get(task)
+    chip = (fixed or {}).get("8", {}).get("energy")
+    loihi = chip["energy_loihi_bias_axons_J"] if chip else None
+    if loihi is None and not suffix:
+        loihi = metrics.get("energy", {}).get(c.treatment, {}).get("energy_loihi_J")
     out = like_for_like(spiking_of(spikes), deep_counts(deep_sizes, nonzero), (c.treatment, c.baseline),
                         spiking_of(spikes_8) if spikes_8 else None,
                         deep_counts(deep_sizes, nonzero_8) if nonzero_8 else None, loihi)
     out["loihi_from"] = "8-bit" if chip else "float"
-    out["success"] = {a: metrics.get(task, {}).get(a, {}).get("success_mean") for a in (c.treatment, c.baseline)}
+    out["success"] = {c.treatment: metrics.get(s_key, {}).get(c.treatment, {}).get("success_mean"),
+                      c.baseline: metrics.get(task, {}).get(c.baseline, {}).get("success_mean")}
+    return out
+
+
+def energy_aware_metrics(rows, fixed_runs, metrics, protocol, suffix="lean"):
+    """The energy-aware spiking actor on the tasks declared `lean` (design §9): {task:
+    {"float": its evaluation's entry, "8": at 8 bits (precision_entry, Loihi's energy),
+    "like_for_like": against the default deep actor (like_for_like_metrics)}}; None
+    without its rows. `protocol`: the run's; the variant's is ablation_protocol(LEAN)."""
+    if not COMPARISONS or AGENTS[COMPARISONS[0].treatment].kind != "spiking":
+        return None
+    agent, tail = COMPARISONS[0].treatment, f"_{suffix}"
+    variant = ablation_protocol(protocol, LEAN)
+    own_rows = {(row_task(key), a): v for (key, a), v in rows.items() if key.endswith(tail)}
+    own_runs = {(k[0], k[1], k[2].replace(f"{agent}-{suffix}-", f"{agent}-"), k[3]): r
+                for k, r in fixed_runs.items() if k[2].startswith(f"{agent}-{suffix}-")}
+    own_metrics = {row_task(k): v for k, v in metrics.items() if k.endswith(tail)}
+    if not own_rows:
+        return None
+    out = fixed_point_metrics(own_runs, own_rows, own_metrics, variant, agent)
+    for task in list(out):
+        same = TASKS[task].trained and like_for_like_metrics(rows, fixed_runs, {**metrics, "energy_aware": out},
+                                                             protocol, task, (suffix, variant))
+        if same:
+            out[task]["like_for_like"] = same
     return out
 
 

@@ -44,6 +44,7 @@ def seeds_text(e):
 
 PLAIN_ROW = ("snnrl, the paper's algorithm (plain DDPG)", "plain, ", "under the paper's algorithm (plain DDPG)")
 DEFAULT_ROW = ("snnrl, default (TD3 stabilisers)", "", "with the TD3 stabilisers")
+LEAN_ROW = ("snnrl, energy-aware spiking actor (design §9)", "energy-aware, ", "with the energy-aware spiking actor")
 
 
 def table_rows(task):
@@ -56,6 +57,8 @@ def table_rows(task):
         rows.append((task, *DEFAULT_ROW))
     else:
         rows.append((task, "snnrl, best check", "", DEFAULT_ROW[2]))
+    if declared.lean:
+        rows.append((f"{task}_lean", *LEAN_ROW))
     rows += [(t.name, f"snnrl, {t.row}", f"{t.row}, ", f"with {t.row}")
              for t in TASKS.values() if t.table == task]
     return rows

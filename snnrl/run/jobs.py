@@ -61,7 +61,7 @@ def evaluation_work(task, agent, seed, protocol, label, result, log=say):
     return records, extra
 
 
-def chained_work(task, agent, seed, protocol, parts, log=say):
+def chained_work(task, agent, seed, protocol, parts, label=None, log=say):
     """The chain of `task` (e.g. reach -> scripted grasp -> transfer) with the best-check
     actors of (agent, seed) of its links, `parts` their training results."""
     rng = np.random.default_rng(seed)
@@ -69,7 +69,7 @@ def chained_work(task, agent, seed, protocol, parts, log=say):
               for part, result in zip(task_of(task).chain, parts)]
     key = chained_key(protocol.chained_trials, parts)
     records = evaluate_chained(actors, key["trials"], seed, task=task)
-    log(f"[{task} {agent} seed {seed}] evaluated: success {summarise(records)['success_mean']:.3f}")
+    log(f"[{task} {label or agent} seed {seed}] evaluated: success {summarise(records)['success_mean']:.3f}")
     return records, key
 
 
@@ -203,10 +203,10 @@ def evaluation_job(out_dir, task, agent, seed, protocol, label=None):
     label = label or agent
     parts = task_of(task).chain
     if parts:
-        deps = tuple(("train", part, agent, seed) for part in parts)
+        deps = tuple(("train", part, label, seed) for part in parts)
         return records_job(
-            ("eval", task, agent, seed), job_path(out_dir, "evals", task, agent, seed), chained_work,
-            lambda r: (task, agent, seed, protocol, [r[d] for d in deps]),
+            ("eval", task, label, seed), job_path(out_dir, "evals", task, label, seed), chained_work,
+            lambda r: (task, agent, seed, protocol, [r[d] for d in deps], label),
             lambda r: chained_key(protocol.chained_trials, [r[d] for d in deps]), deps, "chained evaluations")
     train_name = ("train", task, label, seed)
     return records_job(
@@ -233,11 +233,13 @@ def fixed_point_bits(kind):
     return {"spiking": FIXED_POINT_BITS, "mlp": MLP_FIXED_POINT_BITS}.get(kind, ())
 
 
-def fixed_point_job(out_dir, task, agent, seed, protocol, bits, kind="spiking"):
+def fixed_point_job(out_dir, task, agent, seed, protocol, bits, kind="spiking", trained=None):
     """The evaluation of (agent, seed)'s best checkpoint(s) of task at `bits`-bit integers:
-    a spiking actor by fixed_point, an MLP actor (`kind` "mlp") by int_mlp."""
-    label = f"{agent}-{bits}bit"
-    deps = tuple(("train", part, agent, seed) for part in task_of(task).chain or (task,))
+    a spiking actor by fixed_point, an MLP actor (`kind` "mlp") by int_mlp. `trained`: the
+    label of the trainings (a variant's; None: the agent's)."""
+    trained = trained or agent
+    label = f"{trained}-{bits}bit"
+    deps = tuple(("train", part, trained, seed) for part in task_of(task).chain or (task,))
     work, key = (mlp_fixed_point_work, mlp_fixed_point_key) if kind == "mlp" else (fixed_point_work, fixed_point_key)
     return records_job(
         ("fixed_point", task, label, seed), job_path(out_dir, "evals", "fixed_point", task, label, seed),

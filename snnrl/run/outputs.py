@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from snnrl import neuromorphic
-from snnrl.experiments import ABLATIONS, AGENTS, plain_variants, summarise
+from snnrl.experiments import ABLATIONS, AGENTS, lean_variants, plain_variants, summarise
 from snnrl.results import figures as F
 from snnrl.results import metrics as M
 from snnrl.results import report
@@ -30,7 +30,7 @@ def group(options, runs):
     """The runs of collect() as (rows, ablations, generalisation): rows {(table key, agent):
     [run per seed]}, ablations {(task, label, seed): run}, generalisation {(task, agent):
     [run per seed]}."""
-    plain = plain_variants()
+    plain, lean = plain_variants(), lean_variants()
     rows, ablations, generalisation = {}, {}, {}
     for (kind, task, label, seed), run in sorted(runs.items(), key=lambda item: item[0][-1]):
         if kind == "generalisation":
@@ -39,6 +39,8 @@ def group(options, runs):
             ablations[(task, label, seed)] = run
         elif label in plain:
             rows.setdefault((f"{task}_plain", plain[label]), []).append(run)
+        elif label in lean:
+            rows.setdefault((f"{task}_lean", lean[label]), []).append(run)
         elif task in options.tasks and label in AGENTS:
             rows.setdefault((task, label), []).append(run)
     return rows, ablations, generalisation
@@ -166,6 +168,9 @@ def write_outputs(options, protocol, out, seeds, runs, redone, speed, started, l
         same = M.like_for_like_metrics(rows, fixed, metrics, protocol)
         if same:
             metrics["energy"]["like_for_like"] = same
+    lean = M.energy_aware_metrics(rows, fixed, metrics, protocol)
+    if lean:
+        metrics["energy_aware"] = lean
     if redone:
         metrics["redone"] = redone
     metrics["nir"] = nir_files

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from snnrl.ddpg import DDPGConfig
-from snnrl.experiments import ABLATIONS, AGENTS, Protocol, ablation_protocol, plain_variants
+from snnrl.experiments import ABLATIONS, AGENTS, LEAN, Protocol, ablation_protocol, lean_variants, plain_variants
 from snnrl.run import jobs as J
 from snnrl.run.executors import make_executor, require_cluster
 from snnrl.files import FolderLock, remove_stale_temporaries
@@ -155,11 +155,22 @@ def training_variants(options, protocol):
     variants = [(task, agent, None, protocol) for task in trained for agent in agents]
     variants += [(task, agent, label, plain) for task in trained if TASKS[task].plain and task in only
                  for label, agent in plain_variants(agents).items()]
+    lean = ablation_protocol(protocol, LEAN)
+    variants += [(task, agent, label, lean) for task in lean_tasks(options) for label, agent in
+                 lean_variants(agents).items()]
     if options.ablations:
         variants += [(task, agent, label, ablation_protocol(protocol, changes))
                      for label, (task, agent, changes) in ABLATIONS.items()]
     variants.sort(key=lambda v: (-AGENTS[v[1]].training_cost, -TASKS[v[0]].training_cost))
     return variants
+
+
+def lean_tasks(options):
+    """The trained tasks the energy-aware actors train on: those declared `lean` that the
+    run asks for, or that a chain declared `lean` it asks for needs."""
+    only = options.tasks
+    return [t for t in trained_tasks() if TASKS[t].lean and (
+        t in only or any(t in TASKS[c].chain and TASKS[c].lean for c in only))]
 
 
 def job_list(options, protocol, out, seeds):
@@ -177,6 +188,13 @@ def job_list(options, protocol, out, seeds):
     # what a chip runs (design §15), and the MLP actors at 8 bits for the energy (design §9)
     fixed = [J.fixed_point_job(out, t, a, s, protocol, bits, AGENTS[a].kind) for t in only if TASKS[t].fixed_point
              for a in agents for bits in J.fixed_point_bits(AGENTS[a].kind) for s in seeds]
+    # the energy-aware actors: their chains, and at 8 bits wherever they run (design §9)
+    lean, variants = ablation_protocol(protocol, LEAN), lean_variants(agents)
+    lean_only = [t for t in only if TASKS[t].lean and all(p in lean_tasks(options) for p in TASKS[t].chain)]
+    chained += [J.evaluation_job(out, c, a, s, lean, label) for c in lean_only if TASKS[c].chain
+                for label, a in variants.items() for s in seeds]
+    fixed += [J.fixed_point_job(out, t, a, s, lean, 8, AGENTS[a].kind, label) for t in lean_only
+              for label, a in variants.items() for s in seeds]
     return trainings + evaluations + generalisation + chained + fixed
 
 

@@ -75,7 +75,7 @@ REACH_TRAIN = (
 )
 REACH = register(Task(
     "reach", ReachEnv, stream=0, train=REACH_TRAIN, low_starts=placements.low_starts(REACH_TRAIN),
-    trials=50, generalise=True, plain=True, fixed_point=True, energy=True, caption="Table 1, box reach",
+    trials=50, generalise=True, plain=True, fixed_point=True, energy=True, lean=True, caption="Table 1, box reach",
     paper={"hybrid": {"success": (0.974, 0.040), "time": (1.710, 0.380)},
            "ddpg": {"success": (0.582, 0.039), "time": (0.650, 0.020)}},
     figures=(Figure("elliptical", "fig3_elliptical.png", "Fig. 3: the elliptical (x-first) approach, "
@@ -86,7 +86,7 @@ REACH = register(Task(
                     "positions", "hybrid", {"desired": "x_first"})),
     views=True, gym_id="snnrl/Reach-v0", training_cost=2.0))
 TRANSFER = register(Task(
-    "transfer", TransferEnv, stream=1, trials=17, generalise=True, plain=True, fixed_point=True,
+    "transfer", TransferEnv, stream=1, trials=17, generalise=True, plain=True, fixed_point=True, lean=True,
     train=(  # four box / goal pairs, crossing the table
         {"box": (-0.30, 0.15, 0.0), "goal": (0.25, 0.50)},
         {"box": (0.30, 0.15, 0.0), "goal": (-0.25, 0.50)},
@@ -115,6 +115,7 @@ END_TO_END = register(Task(
     gym_id="snnrl/EndToEnd-v0", training_cost=3.0))
 CHAINED = register(Task(
     "chained", chain=("reach", "transfer"), stream=3, trials=50, evaluation=REACH.evaluation, fixed_point=True,
+    lean=True,
     caption="Chained reach → scripted grasp → transfer (beyond the paper)", views=True))
 
 # ---- beyond the paper: end-to-end learned from demonstrations (design §16) -------------------
