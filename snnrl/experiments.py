@@ -37,7 +37,7 @@ def plain_variants(agents=None):
 # The energy-aware spiking actor (design §9), trained beside the default on the tasks declared
 # `lean`: the smallest layers that solve them and the spike penalty, chosen on tuning seeds
 # (docs/energy.md); the other settings are the default's.
-LEAN = {"actor_hidden": (32, 32), "ddpg": {"spike_penalty": 20.0}}
+LEAN = {"actor_hidden": (32, 32), "ddpg": {"spike_penalty": 0.5}}
 
 
 def lean_variants(agents=None):
