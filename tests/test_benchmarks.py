@@ -58,7 +58,11 @@ def test_floor_and_budget_run(tmp_path):
     metrics = tmp_path / "metrics.json"
     metrics.write_text(json.dumps({"wall_s": 1800.0, "machine_speed": 6000.0}))
     out = run("budget.py", "--metrics", str(metrics))
-    assert "budget: 30 min x 12,000 / S" in out and "30.0 wall min at its S = 6,000: 15.0 normalised" in out
+    assert "budget: 30 min x 12,000 / speed" in out and "30.0 wall min at its S = 6,000: 15.0 normalised" in out
+    metrics.write_text(json.dumps({"wall_s": 1800.0, "machine_speed": 6000.0, "speed": {
+        "mean": 8000.0, "min": 7000.0, "max": 9000.0, "normalised_minutes": 20.0}}))
+    out = run("budget.py", "--metrics", str(metrics))
+    assert "30.0 wall min at its speed 8,000 (7,000 to 9,000): 20.0 normalised min (budget 30)" in out
 
 
 def test_digests_of_a_training_repeat():

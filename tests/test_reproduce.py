@@ -33,8 +33,8 @@ def test_every_output_is_written(first_run):
     assert "0.974 ± 0.040" in report and "Energy per action" in report
     assert "snnrl, the paper's algorithm (plain DDPG)" in report and "Hybrid against DDPG" in report
     assert "Generalisation:" in report and "normalised minutes" in report
-    # the wall time comes with the machine's speed, which it scales with
-    assert "control steps/s on one core" in report and "this machine:" in stdout
+    # the wall time comes with the machine's speed, which it scales with (tests/test_speed.py)
+    assert "control steps/s on one core" in report and stdout.startswith("[run] machine speed ")
 
 
 def test_a_quick_report_says_what_it_is_counts_its_own_trials_and_embeds_every_figure(first_run):

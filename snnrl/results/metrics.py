@@ -25,8 +25,8 @@ def table_keys():
     return [key for name, task in TASKS.items() for key in (name, f"{name}_plain")[:1 + task.plain]]
 
 
-REFERENCE_SPEED = 12_000        # reach control steps/s on one core that the budget is stated at
-BUDGET_MINUTES = 30             # design §8: 30 min x 12,000 / S on 2 cores
+REFERENCE_SPEED = 12_000        # the machine speed the budget is stated at (snnrl.run.speed; the older S alike)
+BUDGET_MINUTES = 30             # design §8: 30 min x 12,000 / speed on 2 cores
 
 
 def merge_seeds(seed_results):
@@ -251,10 +251,16 @@ def like_for_like_metrics(rows, fixed_runs, metrics, protocol):
     return out
 
 
-def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None):
+def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None, speed=None, jobs=None):
     """runs: {(table key, agent): [per-seed run dicts]} -> the metrics.json dict (design §8).
-    machine_speed: reach control steps/s on one core (run.plan.machine_speed)."""
+    machine_speed: reach control steps/s on one core at the start, the older unit S;
+    speed: the run's machine speed (snnrl.run.speed.run_speed); jobs: their CPU and wall
+    seconds."""
     metrics = {"config": config, "wall_s": wall_s}
+    if speed:
+        metrics["speed"] = speed
+    if jobs:
+        metrics["jobs"] = jobs
     if machine_speed:
         metrics["machine_speed"] = machine_speed
         metrics["normalised_minutes"] = wall_s / 60 * machine_speed / REFERENCE_SPEED

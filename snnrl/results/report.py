@@ -293,14 +293,49 @@ def budget_notice(cfg):
 
 
 def timing_text(metrics):
-    """Wall time, the machine's speed, the normalised minutes against the budget (design §8)."""
+    """Wall time and the normalised minutes against the budget (design §8)."""
     text = f"{metrics['wall_s'] / 60:.1f} min of wall time"
-    if metrics.get("machine_speed"):
+    speed = metrics.get("speed")
+    if speed:
+        text += (f": {speed['normalised_minutes']:.1f} normalised minutes (wall x the machine speed / "
+                 f"{REFERENCE_SPEED:,}) against a budget of {BUDGET_MINUTES} ({speed['budget_minutes']:.1f} min here)")
+    elif metrics.get("machine_speed"):   # a run from before the machine speed of snnrl.run.speed
         text += (f" on a machine that steps reach at {metrics['machine_speed']:,.0f} control steps/s on "
                  f"one core (measured before the trainings; wall times scale with it): "
                  f"{metrics['normalised_minutes']:.1f} normalised minutes (wall x S / {REFERENCE_SPEED:,}), "
                  f"against a budget of {BUDGET_MINUTES} normalised minutes ({metrics['budget_minutes']:.1f} min here)")
     return text
+
+
+def speed_text(metrics):
+    """How the machine speed moved over the run, the older unit S beside it, and the jobs'
+    CPU seconds beside their wall (design §8)."""
+    speed, jobs = metrics.get("speed"), metrics.get("jobs")
+    if not speed:
+        return []
+    readings = ", ".join(f"{r['speed']:,.0f} {r['at']}" for r in speed["readings"])
+    text = (f"**Machine speed** (design §8; {REFERENCE_SPEED:,} on the reference machine): {readings}; "
+            f"min {speed['min']:,.0f}, max {speed['max']:,.0f}, {speed['mean']:,.0f} over the run's time. "
+            f"In the older unit S, reach control steps/s on one core at the start: {metrics['machine_speed']:,.0f} "
+            f"({speed['reach_min']:,.0f} to {speed['reach_max']:,.0f} over the readings), "
+            f"{metrics['normalised_minutes']:.1f} normalised minutes (wall x S / {REFERENCE_SPEED:,}).")
+    if jobs and jobs["computed"]:
+        text += (f" The {plural(jobs['computed'], 'computed job')}: {jobs['cpu_s']:,.0f} CPU-seconds over "
+                 f"{jobs['wall_s']:,.0f} seconds of their wall ({jobs['cpu_s'] / max(jobs['wall_s'], 1e-9):.0%}).")
+    elif jobs:
+        text += " No job was computed: every file was reused."
+    return [text, ""]
+
+
+def budget_line(metrics):
+    """The run's last line: its normalised minutes in both units, against the budget."""
+    speed = metrics.get("speed")
+    if not speed:
+        return f"budget: {timing_text(metrics)}"
+    return (f"budget: {speed['normalised_minutes']:.1f} normalised minutes of {BUDGET_MINUTES} "
+            f"({metrics['wall_s'] / 60:.1f} min at a machine speed of {speed['mean']:,.0f} over the run, "
+            f"{speed['min']:,.0f} to {speed['max']:,.0f} in {len(speed['readings'])} readings); in the older "
+            f"unit S ({metrics['machine_speed']:,.0f} at the start): {metrics['normalised_minutes']:.1f}")
 
 
 def write_report(path, metrics, figures, command):
@@ -311,6 +346,7 @@ def write_report(path, metrics, figures, command):
         f"Produced by `{command}` in {timing_text(metrics)}. "
         f"Seeds: {', '.join(map(str, cfg['seeds']))}. Every number below is computed from this "
         "run's evaluation records (metrics.json); the paper's numbers are quoted beside them.", "",
+        *speed_text(metrics),
         "Success: mean over trials and seeds per evaluation environment, then μ ± σ over the 10 "
         "environments (the paper's format) and, in brackets, its 95% confidence interval (stratified "
         "bootstrap over seeds within environments, 10,000 replicates; design §13; a run of one seed "

@@ -11,6 +11,7 @@ only its own job (design §14; snnrl.files).
 """
 
 import os
+import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,15 @@ from snnrl.tasks import task_of
 
 
 # ---- the work of each kind of job (runs in a worker) ---------------------------------
+
+def timed(work, *args, log=say):
+    """work(*args, log=log), with the CPU and wall seconds it took in the process that ran
+    it: (result, cpu_s, wall_s). A job's CPU time beside its wall shows how long it waited
+    for a core (design §8)."""
+    cpu, wall = time.process_time(), time.perf_counter()
+    result = work(*args, log=log)
+    return result, time.process_time() - cpu, time.perf_counter() - wall
+
 
 def training_work(task, agent, seed, protocol, label, log=say):
     """train() with progress lines."""
@@ -295,9 +305,9 @@ def run_jobs(jobs, executor, retrain=False, log=say, started=None, progress=None
     results, redone, running = {}, [], {}
     waiting = list(jobs)
 
-    def done(job, result, reused):
+    def done(job, result, reused, seconds=None):
         results[job.name] = result
-        progress.finished(job.name, reused)
+        progress.finished(job.name, reused, seconds)
 
     try:
         while waiting or running:
@@ -309,7 +319,7 @@ def run_jobs(jobs, executor, retrain=False, log=say, started=None, progress=None
                     done(job, result, reused=True)
                 else:
                     progress.begun()
-                    running[executor.submit(job.work, job.args(results), job_label(job.name))] = job
+                    running[executor.submit(timed, (job.work, *job.args(results)), job_label(job.name))] = job
             if any(all(d in results for d in job.deps) for job in waiting):
                 continue                              # reused files made more jobs ready
             if not running:
@@ -319,7 +329,7 @@ def run_jobs(jobs, executor, retrain=False, log=say, started=None, progress=None
             for future in executor.wait_first(list(running)):
                 job = running.pop(future)
                 try:
-                    result = future.result()
+                    result, *seconds = future.result()
                 except Exception as err:
                     raise JobFailed(job, err) from None
                 job.path.parent.mkdir(parents=True, exist_ok=True)
@@ -328,7 +338,7 @@ def run_jobs(jobs, executor, retrain=False, log=say, started=None, progress=None
                     redone.append({"job": " ".join(map(str, job.name)), "path": str(job.path),
                                    "reason": "retrained (--retrain)", "kept_as": str(aside)})
                 job.save(job.path, result)
-                done(job, result, reused=False)
+                done(job, result, reused=False, seconds=seconds)
     finally:
         executor.cancel(list(running))
     return results, redone

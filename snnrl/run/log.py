@@ -23,7 +23,8 @@ class RunProgress:
     """The whole-run line, one per finished job: jobs done of all, the elapsed time and the
     time to go. `costs` {job name: relative cost} (snnrl.run.plan.job_costs); the time to
     go is the remaining cost at `seconds_per_cost` (the plan's estimate) until a job has
-    been computed here, then at the rate the computed jobs went (reused files cost nothing)."""
+    been computed here, then at the rate the computed jobs went (reused files cost nothing).
+    `cpu_s` and `wall_s` sum the computed jobs' CPU and wall seconds (jobs.timed)."""
 
     def __init__(self, names, costs=None, seconds_per_cost=None, started=None, log=say, clock=time.time):
         self.costs = {name: (costs or {}).get(name, 1.0) for name in names}
@@ -31,16 +32,21 @@ class RunProgress:
         self.started = clock() if started is None else started
         self.first = None                 # when this process began computing jobs
         self.done, self.computed = set(), 0.0
+        self.cpu_s, self.wall_s, self.jobs = 0.0, 0.0, 0
 
     def begun(self):
         """A job was handed to the executor: the rate counts from the first such."""
         if self.first is None:
             self.first = self.clock()
 
-    def finished(self, name, reused):
+    def finished(self, name, reused, seconds=None):
+        """`name` is done; `seconds` (CPU, wall) of a computed job, where known."""
         self.done.add(name)
         if not reused:
             self.computed += self.costs[name]
+        if seconds:
+            self.jobs += 1
+            self.cpu_s, self.wall_s = self.cpu_s + seconds[0], self.wall_s + seconds[1]
         remaining = sum(c for n, c in self.costs.items() if n not in self.done)
         now = self.clock()
         if self.computed and self.first is not None:

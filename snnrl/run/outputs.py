@@ -140,18 +140,22 @@ def update_readme(readme, tables):
     return "updated"
 
 
-def write_outputs(options, protocol, out, seeds, runs, redone, speed, started, log):
+def write_outputs(options, protocol, out, seeds, runs, redone, readings, jobs, started, log):
     """Figures, views, NIR files, metrics.json, REPORT.md and (--update-readme) README's
-    Results. Returns the metrics."""
+    Results; `readings` (speed.Readings) reads the machine speed once more before
+    metrics.json, `jobs` the computed jobs' CPU and wall seconds. Returns the metrics."""
     rows, ablations, generalisation = group(options, runs)
     figures = write_figures(rows, out) + write_run_views(out, options, seeds[0])
     nir_files = export_nir(out, log)
+    readings.read("after the outputs")
+    wall_s = time.time() - started
     config = {"command": options.command, "quick": options.quick, "seeds": seeds, "only": list(options.tasks),
               "jobs": options.jobs, "dask": options.dask, "ablations": options.ablations, "blas": blas.info(),
               "protocol": protocol.to_dict(), "env": {task: env_settings(task) for task in trained_tasks()}}
     if options.agents:
         config["agents"] = list(options.agents)
-    metrics = M.build_metrics(rows, protocol, config, time.time() - started, speed, generalisation)
+    metrics = M.build_metrics(rows, protocol, config, wall_s, readings.entries[0]["rates"]["pymunk"], generalisation,
+                              readings.summary(wall_s), jobs)
     if ablations:
         metrics["ablations"] = M.ablation_metrics(ablations, ABLATIONS)
     fixed = {k: r for k, r in runs.items() if k[0] == "fixed_point"}
@@ -176,4 +180,5 @@ def write_outputs(options, protocol, out, seeds, runs, redone, speed, started, l
         status = update_readme(readme, report.results_tables(metrics)) if readme.exists() else "no README.md"
         log(f"[run] {readme} Results section: {status}")
     log(f"[run] done in {(time.time() - started) / 60:.1f} min: {out / 'REPORT.md'}")
+    log(f"[run] {report.budget_line(metrics)}")
     return metrics

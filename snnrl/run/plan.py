@@ -8,8 +8,9 @@ agent trained on every trained task asked for (or needed by a chained one), the 
 algorithm (plain DDPG) beside the default on the tasks declared `plain`, the ablations if
 asked; then what needs the trainings: evaluations, generalisation evaluations, chained
 evaluations, the spiking actors at 8, 6 and 4 bits and the MLP actors at 8 on the tasks
-declared `fixed_point` (design §15, §9). `run` takes the output folder's lock, measures the machine's speed, runs the
-jobs on the executor (snnrl.run.executors) and writes the outputs (snnrl.run.outputs).
+declared `fixed_point` (design §15, §9). `run` takes the output folder's lock, measures the machine's speed
+(snnrl.run.speed; again after the jobs and after the outputs), runs the jobs on the executor
+(snnrl.run.executors) and writes the outputs (snnrl.run.outputs).
 
     plan (Options -> jobs) -> run_jobs (jobs -> executor -> files under out/) -> outputs
     (records -> metrics.json -> REPORT.md, figures, views, NIR files)
@@ -29,7 +30,8 @@ from snnrl.run.executors import make_executor, require_cluster
 from snnrl.files import FolderLock, remove_stale_temporaries
 from snnrl.run.log import RunProgress, say
 from snnrl.run.outputs import write_outputs
-from snnrl.tasks import TASKS, make_env, trained_tasks
+from snnrl.run.speed import Readings, step_rate
+from snnrl.tasks import TASKS, trained_tasks
 
 DEFAULT_OUT, QUICK_OUT = "results", os.path.join("results", "quick")
 
@@ -109,16 +111,9 @@ def make_protocol(options):
 
 def machine_speed(steps=2000):
     """Reach control steps per second on one core, random actions, resets included (what
-    benchmarks/bench_world.py counts): the wall times of a run scale with it, so the
-    report gives it beside them. Measured before the trainings start; other work on the
-    machine at the time lowers it, as it lengthens the run."""
-    env, rng = make_env("reach", seed=0), np.random.default_rng(0)
-    env.reset()
-    start = time.perf_counter()
-    for action in rng.uniform(-1.0, 1.0, (steps, env.act_dim)):
-        if any(env.step(action)[2:4]):   # terminated or truncated
-            env.reset()
-    return steps / (time.perf_counter() - start)
+    benchmarks/bench_world.py counts): the older unit S of design §8, one part of the
+    machine speed of snnrl.run.speed."""
+    return step_rate("reach", np.random.default_rng(0), steps)
 
 
 # The cost of a run, in the plan's units: a training costs its task's and its agent's
@@ -222,12 +217,12 @@ def run(options, log=say):
     check_writable(out)
     with FolderLock(out):
         remove_stale_temporaries(out)
+        readings = Readings(started, log)
+        speed = readings.read("at the start").rates["pymunk"]   # the plan's estimate is in S
         jobs = job_list(options, protocol, out, seeds)
         executor = make_executor(options.jobs, options.dask)
-        speed = machine_speed()
         where = f"the Dask cluster at {options.dask}" if options.dask else f"{options.jobs} processes"
-        log(f"[run] {sum(j.name[0] == 'train' for j in jobs)} trainings on {where}, output in {out}/ "
-            f"(this machine: {speed:,.0f} reach control steps/s on one core)")
+        log(f"[run] {sum(j.name[0] == 'train' for j in jobs)} trainings on {where}, output in {out}/")
         costs, unit = job_costs(options, protocol, jobs), seconds_per_cost(speed, options.jobs)
         todo = [j for j in jobs if options.retrain or not j.path.exists()]
         log(f"[run] expected: about {sum(costs[j.name] for j in todo) * unit / 60:.0f} min for {len(todo)} of "
@@ -241,4 +236,6 @@ def run(options, log=say):
             executor.close(abandon=True)
             raise
         executor.close()
-        return write_outputs(options, protocol, out, seeds, collect(results), redone, speed, started, log)
+        readings.read("after the jobs")
+        spent = {"computed": progress.jobs, "cpu_s": progress.cpu_s, "wall_s": progress.wall_s}
+        return write_outputs(options, protocol, out, seeds, collect(results), redone, readings, spent, started, log)
