@@ -172,3 +172,30 @@ def test_a_quick_run_reports_its_speed_in_both_units(tiny_run):
     assert lines[-1].startswith(f"[run] budget: {s['normalised_minutes']:.1f} normalised minutes of 30 ")
     assert lines[-1].endswith(f"in the older unit S ({metrics['machine_speed']:,.0f} at the start): "
                               f"{metrics['normalised_minutes']:.1f}")
+
+
+def test_the_shares_are_derived_from_every_training_and_evaluation_of_a_run(tiny_run):
+    """benchmarks/speed_shares.py on a run's folder: its counts are the run's, its shares sum to 1."""
+    import ast
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from snnrl.run.formats import load_records
+
+    out = tiny_run[0]
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, str(root / "benchmarks" / "speed_shares.py"), "--results", str(out),
+                           "--rounds", "1"], capture_output=True, text=True, cwd=root, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    trainings = [e["training"] for rows in metrics.values() if isinstance(rows, dict)
+                 for e in rows.values() if isinstance(e, dict) and "training" in e]
+    steps = sum(sum(t["env_steps"]) for t in trainings)
+    updates = sum(sum(t["updates"]) for t in trainings)
+    evaluated = sum(len(r["path"]) - 1 for path in (out / "evals").glob("*.npz")
+                    for env in load_records(path)[0] for r in env)
+    assert (f"counts: {sum(len(t['updates']) for t in trainings)} trainings, {steps:,} environment steps, "
+            f"{updates:,} updates, {evaluated:,} evaluation steps") in done.stdout
+    shares = ast.literal_eval(done.stdout.split("SHARES = ", 1)[1].splitlines()[0])
+    assert set(shares) == set(speed.PARTS) and sum(shares.values()) == pytest.approx(1.0, abs=1e-9)
