@@ -39,9 +39,9 @@ PARTS = ("pymunk", "update_hybrid", "update_ddpg", "acting", "evaluation")
 
 # The parts' shares of the reference run's process time and the reference machine's rates
 # (per second), both from benchmarks/speed_shares.py (design §8 says where they come from).
-SHARES = {"pymunk": 0.035, "update_hybrid": 0.45, "update_ddpg": 0.291, "acting": 0.051, "evaluation": 0.173}
-REFERENCE_RATES = {"pymunk": 10_262.0, "update_hybrid": 87.0, "update_ddpg": 145.0, "acting": 4033.0,
-                   "evaluation": 4300.0}
+SHARES = {"pymunk": 0.032, "update_hybrid": 0.532, "update_ddpg": 0.267, "acting": 0.046, "evaluation": 0.123}
+REFERENCE_RATES = {"pymunk": 11_360.0, "update_hybrid": 96.79, "update_ddpg": 207.6, "acting": 7020.0,
+                   "evaluation": 7964.0}
 
 # How much of each part one reading times (about 1.5 s on the reference machine).
 STEPS, UPDATES, ACTIONS, EVALUATION_ENVS, EVALUATION_STEPS = 2000, 24, 300, 50, 10
