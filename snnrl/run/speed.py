@@ -43,7 +43,7 @@ SHARES = {"pymunk": 0.032, "update_hybrid": 0.532, "update_ddpg": 0.267, "acting
 REFERENCE_RATES = {"pymunk": 11_360.0, "update_hybrid": 96.79, "update_ddpg": 207.6, "acting": 7020.0,
                    "evaluation": 7964.0}
 
-# How much of each part one reading times (about 1.5 s on the reference machine).
+# How much of each part one reading times (a second or two).
 STEPS, UPDATES, ACTIONS, EVALUATION_ENVS, EVALUATION_STEPS = 2000, 24, 300, 50, 10
 WARM_UPDATES, BUFFER = 4, 512   # updates untimed first (allocations), transitions to sample from
 
