@@ -24,7 +24,7 @@ def with_jobs(args, jobs):
 def without_wall_clock(metrics):
     """metrics.json without what depends on the clock and the command line."""
     metrics = json.loads(json.dumps(metrics))
-    for key in ("wall_s", "normalised_minutes", "budget_minutes", "speed", "jobs"):
+    for key in ("wall_s", "normalised_minutes", "budget_minutes", "speed", "job_seconds"):
         metrics.pop(key)
     assert metrics.pop("machine_speed") > 0
     metrics["config"].pop("command")

@@ -156,7 +156,7 @@ def test_a_quick_run_reports_its_speed_in_both_units(tiny_run):
     assert [r["at"] for r in s["readings"]] == ["at the start", "after the jobs", "after the outputs"]
     assert metrics["machine_speed"] == s["readings"][0]["rates"]["pymunk"]   # the older S, at the start
     assert s["normalised_minutes"] == pytest.approx(metrics["wall_s"] / 60 * s["mean"] / 12_000)
-    jobs = metrics["jobs"]
+    jobs = metrics["job_seconds"]
     assert jobs["computed"] > 0 and 0 < jobs["cpu_s"] and 0 < jobs["wall_s"] <= metrics["wall_s"]
     report = (out / "REPORT.md").read_text()
     top = report.split("\n## ", 1)[0]

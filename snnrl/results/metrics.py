@@ -260,7 +260,7 @@ def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisa
     if speed:
         metrics["speed"] = speed
     if jobs:
-        metrics["jobs"] = jobs
+        metrics["job_seconds"] = jobs
     if machine_speed:
         metrics["machine_speed"] = machine_speed
         metrics["normalised_minutes"] = wall_s / 60 * machine_speed / REFERENCE_SPEED

@@ -310,7 +310,7 @@ def timing_text(metrics):
 def speed_text(metrics):
     """How the machine speed moved over the run, the older unit S beside it, and the jobs'
     CPU seconds beside their wall (design §8)."""
-    speed, jobs = metrics.get("speed"), metrics.get("jobs")
+    speed, jobs = metrics.get("speed"), metrics.get("job_seconds")
     if not speed:
         return []
     readings = ", ".join(f"{r['speed']:,.0f} {r['at']}" for r in speed["readings"])
