@@ -32,8 +32,8 @@ def row_task(key):
     return key.removesuffix("_plain").removesuffix("_lean")
 
 
-REFERENCE_SPEED = 12_000        # reach control steps/s on one core that the budget is stated at
-BUDGET_MINUTES = 30             # design §8: 30 min x 12,000 / S on 2 cores
+REFERENCE_SPEED = 12_000        # the machine speed the budget is stated at (snnrl.run.speed; the older S alike)
+BUDGET_MINUTES = 30             # design §8: 30 min x 12,000 / speed on 2 cores
 
 
 def merge_seeds(seed_results):
@@ -291,10 +291,16 @@ def energy_aware_metrics(rows, fixed_runs, metrics, protocol, suffix="lean"):
     return out
 
 
-def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None):
+def build_metrics(runs, protocol, config, wall_s, machine_speed=None, generalisation=None, speed=None, jobs=None):
     """runs: {(table key, agent): [per-seed run dicts]} -> the metrics.json dict (design §8).
-    machine_speed: reach control steps/s on one core (run.plan.machine_speed)."""
+    machine_speed: reach control steps/s on one core at the start, the older unit S;
+    speed: the run's machine speed (snnrl.run.speed.run_speed); jobs: their CPU and wall
+    seconds."""
     metrics = {"config": config, "wall_s": wall_s}
+    if speed:
+        metrics["speed"] = speed
+    if jobs:
+        metrics["job_seconds"] = jobs
     if machine_speed:
         metrics["machine_speed"] = machine_speed
         metrics["normalised_minutes"] = wall_s / 60 * machine_speed / REFERENCE_SPEED
