@@ -1,7 +1,9 @@
-"""Why end_to_end fails, and what end_to_end_learned changes: instrument the training
-episodes of either (docs/tuning.md#end-to-end-diagnosis).
+"""Why end_to_end fails, and what end_to_end_learned and end_to_end_reward change:
+instrument the training episodes of any of them (docs/tuning.md#end-to-end-diagnosis,
+docs/tuning.md#end-to-end-from-the-reward-alone).
 
     python benchmarks/e2e_diagnosis.py [--task end_to_end] [--agent hybrid] [--seeds 3-5] [--episodes 100] [--block 100]
+    python benchmarks/e2e_diagnosis.py --task end_to_end_reward --lever '{"her_k": 0}' --seeds 3
 
 Trains with experiments.train on a copy of the task whose environment watches every
 step (the same random streams, so the same training). Per block of training episodes,
@@ -18,7 +20,11 @@ its cause, read from the geometry at the step the box started to move:
     other       none of these
 
 Tuning seeds only (3-14): the report uses 0-2. end_to_end_learned's restarted episodes
-start where the demonstrator handed over.
+start where the demonstrator handed over; end_to_end_reward's "restarted" ones start with
+the box held or between the open fingers (the columns "held start", "around start"), and
+the learning curve under the table is its checks (success on the training placements,
+noise-free) with the curriculum's level. `--lever` (end_to_end_reward) changes its
+RewardScheme's fields, a JSON object, as e2e_study.py's "scheme" does.
 """
 
 import os
@@ -88,9 +94,11 @@ class Watch:
 
     def start(self, env):
         self.trace = [self.snap(env)]
-        self.stats = {"nearest": math.dist(self.trace[0]["grasp"], self.trace[0]["box"]),
-                      "open_near": 0, "grasp_case": 0, "holding": 0,
-                      "restarted": getattr(env, "demo_steps", 0) > 0}
+        nearest = math.dist(self.trace[0]["grasp"], self.trace[0]["box"])
+        held, around = self.trace[0]["holding"], nearest < 0.01 and not self.trace[0]["holding"]
+        self.stats = {"nearest": nearest, "open_near": 0, "grasp_case": 0, "holding": 0,
+                      "held": held, "around": around,
+                      "restarted": getattr(env, "demo_steps", 0) > 0 or held or around}
 
     def step(self, env, info):
         s, st = self.snap(env), self.stats
@@ -116,10 +124,11 @@ class Watch:
 
 
 def table(episodes, block):
-    head = ("episodes | restarted | goal | knock | timeout | nearest median (cm) | nearest < 1 cm | "
+    head = ("episodes | restarted | held start | around start | goal | knock | timeout | "
+            "nearest median (cm) | nearest < 1 cm | "
             "open steps near box | grasp-case steps | holding steps | episodes holding | "
             + " | ".join(f"knock: {c}" for c in CAUSES))
-    lines = ["| " + head + " |", "|" + "---|" * (11 + len(CAUSES))]
+    lines = ["| " + head + " |", "|" + "---|" * (13 + len(CAUSES))]
     n_blocks = max(len(e) for e in episodes) // block
     for b in range(n_blocks):
         rows = [ep for seed in episodes for ep in seed[b * block:(b + 1) * block]]
@@ -127,6 +136,7 @@ def table(episodes, block):
         events = [r["event"] for r in rows]
         knocks = [r["cause"] for r in rows if r["event"] == "collision"]
         cells = [f"{b * block + 1}-{(b + 1) * block}", f"{np.mean([r['restarted'] for r in rows]):.2f}",
+                 f"{np.mean([r['held'] for r in rows]):.2f}", f"{np.mean([r['around'] for r in rows]):.2f}",
                  f"{events.count('goal') / n:.2f}", f"{events.count('collision') / n:.2f}",
                  f"{events.count('timeout') / n:.2f}",
                  f"{100 * np.median([r['nearest'] for r in rows]):.1f}",
@@ -140,10 +150,15 @@ def table(episodes, block):
     return "\n".join(lines)
 
 
-def watched(name):
-    """A copy of task `name` whose training env (the one made with a seed: experiments.train
-    seeds it, checks and demonstrations do not) reports every step to a Watch."""
+def watched(name, lever=None):
+    """A copy of task `name` (its scheme's fields changed by `lever`) whose training env (the
+    one made with a seed: experiments.train seeds it, checks and demonstrations do not)
+    reports every step to a Watch."""
     base = TASKS[name]
+    if lever:
+        base = replace(base, scheme=replace(base.scheme, **lever))
+    if base.scheme:
+        base = replace(base, scheme=Recorded(base.scheme))
 
     class Watched(base.env):
         task = f"{name}:watched"
@@ -173,12 +188,42 @@ def watched(name):
                             table=None, row=None, views=False, figures=()))
 
 
-WATCHES = []
+class Recorded:
+    """A task's scheme whose training runs are kept in SCHEME_RUNS (the curriculum is read)."""
+
+    def __init__(self, scheme):
+        self.scheme = scheme
+
+    def settings(self):
+        return self.scheme.settings()
+
+    def begin(self, task, seed):
+        SCHEME_RUNS.append(self.scheme.begin(task, seed))
+        return SCHEME_RUNS[-1]
+
+
+WATCHES, SCHEME_RUNS = [], []
+LEVELS = {}       # episode -> the curriculum's level then (end_to_end_reward)
+
+
+def curve_printer(levels):
+    """A train() progress callback that keeps the scheme's curriculum level per episode: read
+    from the training's scheme run (SCHEME_RUNS)."""
+    levels.clear()
+
+    def callback(p):
+        run = SCHEME_RUNS[-1] if SCHEME_RUNS else None
+        if run is not None and hasattr(run, "level"):
+            levels[p["episode"]] = run.level
+    return callback
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", choices=["end_to_end", "end_to_end_learned"], default="end_to_end")
+    parser.add_argument("--task", choices=["end_to_end", "end_to_end_learned", "end_to_end_reward"],
+                        default="end_to_end")
+    parser.add_argument("--lever", type=json.loads, default=None,
+                        help="changes of the task's scheme fields, a JSON object")
     parser.add_argument("--agent", choices=list(AGENTS), default="hybrid")
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("3-5"))
     parser.add_argument("--episodes", type=int, default=100, help="episodes per training environment")
@@ -187,16 +232,19 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if min(args.seeds) < 3:
         parser.error("seeds 0-2 are the reported ones: tune on 3 and up")
-    task = watched(args.task)         # before the Protocol, which reads the declared tasks
+    if args.lever and not TASKS[args.task].scheme:
+        parser.error(f"{args.task} has no training scheme to change")
+    task = watched(args.task, args.lever)   # before the Protocol, which reads the declared tasks
     protocol = ablation_protocol(Protocol(), {"episodes_per_env": args.episodes})
     commit = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True, text=True,
                             cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-    print(f"{args.task}, {args.agent}, seeds {args.seeds}, {args.episodes} episodes per environment; "
+    print(f"{args.task} {json.dumps(args.lever or {})}, {args.agent}, seeds {args.seeds}, "
+          f"{args.episodes} episodes per environment; "
           f"{time.strftime('%Y-%m-%d')}, {commit}", flush=True)
     episodes, knocks = [], []
     for seed in args.seeds:
         WATCHES.clear()
-        result = train(task.name, args.agent, seed, protocol)
+        result = train(task.name, args.agent, seed, protocol, progress=curve_printer(LEVELS))
         (watch,) = WATCHES                                        # the training env's
         episodes.append(watch.episodes)
         knocks += [{"seed": seed, **k} for k in watch.knocks]
@@ -205,6 +253,8 @@ def main(argv=None):
         print(f"seed {seed}: {result['wall_s']:.0f} s, best check {result['best_check']:.2f} at "
               f"episode {result['best_episode']}, {result['env_steps']} steps", flush=True)
         print(table([watch.episodes], args.block), flush=True)
+        print("learning curve: " + ", ".join(f"{e}: {c:.2f}" + (f" (level {LEVELS[e]:.1f})" if e in LEVELS else "")
+                                              for e, c in result["checks"]), flush=True)
     unregister(task.name)
     print(f"\nall seeds ({', '.join(map(str, args.seeds))}), per block of {args.block} episodes:")
     print(table(episodes, args.block))

@@ -10,6 +10,7 @@ of these agents under other protocols (snnrl.experiments.ablation_protocol).
 
 from snnrl.ddpg import DDPG
 from snnrl.demo_ddpg import DemoDDPG
+from snnrl.her_ddpg import HerDDPG
 from snnrl.lif import SpikingActor
 from snnrl.nets import MLP
 from snnrl.registry import AGENTS, COMPARISONS, Agent, Algorithm, Comparison, register  # noqa: F401
@@ -25,8 +26,14 @@ def demo_ddpg_learner(actor, obs_dim, act_dim, protocol, rng, update_every, **le
     return DemoDDPG(actor, obs_dim, act_dim, protocol.ddpg, rng, update_every, **levers)
 
 
+def her_ddpg_learner(actor, obs_dim, act_dim, protocol, rng, update_every, **levers):
+    """DDPG with hindsight relabelling (snnrl.her_ddpg), with a task scheme's levers."""
+    return HerDDPG(actor, obs_dim, act_dim, protocol.ddpg, rng, update_every, **levers)
+
+
 # its hyperparameters are the Protocol's DDPGConfig, which checkpoints record already
-DDPG_ALGORITHM = Algorithm("ddpg", ddpg_learner, demonstrations=demo_ddpg_learner)
+DDPG_ALGORITHM = Algorithm("ddpg", ddpg_learner, demonstrations=demo_ddpg_learner,
+                           relabelling=her_ddpg_learner)
 
 
 def algorithm_of(agent):

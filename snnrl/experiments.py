@@ -175,11 +175,15 @@ def run_episode(env, learner, options):
     (return, steps, the last info)."""
     obs, info = env.reset(options=options)
     total, steps = 0.0, 0
+    takes_info = getattr(learner, "takes_info", False)     # e.g. a relabelling replay
     while True:
         action = learner.act(obs, explore=True)
         next_obs, reward, terminated, truncated, info = env.step(action)
         # store `terminated` only: a time-limit truncation is not a terminal state
-        learner.observe(obs, action, reward, next_obs, terminated, truncated)
+        if takes_info:
+            learner.observe(obs, action, reward, next_obs, terminated, truncated, info=info)
+        else:
+            learner.observe(obs, action, reward, next_obs, terminated, truncated)
         obs, total, steps = next_obs, total + reward, steps + 1
         if terminated or truncated:
             return total, steps, info
@@ -250,6 +254,8 @@ def train(task, agent, seed, protocol=None, progress=None):
         if scheme_run:                      # e.g. a restart along a demonstration
             options = scheme_run.start(options)
         total, steps, info = run_episode(env, learner, options)
+        if scheme_run:                      # e.g. a curriculum moves on
+            scheme_run.end(info)
         for key, value in zip(curve, (total, bool(info["success"]), steps, info["event"])):
             curve[key].append(value)
         if episode % protocol.select_every == 0 or episode == episodes:

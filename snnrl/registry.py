@@ -40,7 +40,8 @@ class Learner(Interface):
 
     def observe(self, obs, action, reward, next_obs, terminated, truncated):
         """One transition, and whatever learning it triggers (terminated: a true terminal
-        state; truncated: a time limit, not terminal)."""
+        state; truncated: a time limit, not terminal). A learner whose `takes_info` is True
+        gets the step's info too, as keyword `info` (a relabelling replay reads it)."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,10 @@ class Algorithm:
     """the same algorithm learning from demonstrations, for a task whose scheme asks for it:
     demonstrations(actor, obs_dim, act_dim, protocol, rng, update_every, **levers) -> a Learner
     with add_demo() and pretrain() (snnrl.demo_ddpg.DemoDDPG for DDPG); None: it has none"""
+    relabelling: Callable = None
+    """the same algorithm with a replay that relabels goals, for a task whose scheme asks for
+    it: relabelling(actor, obs_dim, act_dim, protocol, rng, update_every, relabel=, achieved=,
+    k=) -> a Learner (snnrl.her_ddpg.HerDDPG for DDPG); None: it has none"""
 
     def header(self):
         return {"name": self.name, **self.settings}
@@ -84,6 +89,9 @@ class SchemeRun(Interface):
 
     def start(self, options):
         """The reset options of the next episode, from the jittered training placement."""
+
+    def end(self, info):
+        """After each training episode, with its last step's info (e.g. a curriculum moves on)."""
 
 @dataclass(frozen=True)
 class Figure:

@@ -7,7 +7,8 @@
 
 The paper's three envs (reach §3.1, transfer §3.2, end_to_end §5.3) are in
 snnrl.tasks.paper; end-to-end learned from demonstrations (design §16), its env and its
-training scheme, in snnrl.tasks.pick_place. A declaration holds a task's environment,
+training scheme, in snnrl.tasks.pick_place; end-to-end learned from the reward alone
+(design §17) in snnrl.tasks.reward_only. A declaration holds a task's environment,
 training placements, evaluation environments, trials, update cadence, table, figures
 and random stream; `make_env` and everything else read the declarations. Each env owns
 the reward constants it reads (its `Rewards`), so a change to one voids only the
@@ -20,6 +21,7 @@ from snnrl import placements
 from snnrl.registry import TASKS, Figure, Task, register, task_of, trained_tasks  # noqa: F401 (TASKS: read here)
 from snnrl.tasks.paper import EndToEndEnv, ReachEnv, TransferEnv  # noqa: F401 (the envs: public names)
 from snnrl.tasks.pick_place import DemoScheme, PickPlaceEnv
+from snnrl.tasks.reward_only import RewardOnlyEnv, RewardScheme
 
 
 def env_settings(task):
@@ -127,3 +129,13 @@ END_TO_END_LEARNED = register(Task(
     table="end_to_end", row="learned (design §16)",
     figures=(Figure("end_to_end", "fig11_end_to_end_learned.png", "End-to-end learned (beyond the paper), "
                     "hybrid DDPG", "hybrid"),), views=True, training_cost=3.0))
+
+# ---- beyond the paper: end-to-end learned from the reward alone (design §17) -----------------
+
+END_TO_END_REWARD = register(Task(
+    "end_to_end_reward", RewardOnlyEnv, stream=5, trials=END_TO_END.trials, train=END_TO_END.train,
+    evaluation=END_TO_END.evaluation, generalise=True, update_every=4, scheme=RewardScheme(),
+    low_starts=placements.workspace_set(5, 8, END_TO_END.evaluation),
+    table="end_to_end", row="from the reward alone (design §17)",
+    figures=(Figure("end_to_end", "fig11_end_to_end_reward.png", "End-to-end from the reward alone "
+                    "(beyond the paper), hybrid DDPG", "hybrid"),), views=True, training_cost=3.0))

@@ -274,6 +274,9 @@ class DemoTraining:
         handover = int(self.rng.random() * demo_length(self.task, options))
         return {**options, "handover": handover} if handover else options
 
+    def end(self, info):
+        """Nothing to do after an episode: the shares of restarts are fixed."""
+
 
 def workspace_placement(task, rng):
     """A jittered placement drawn over the workspace (snnrl.placements.sample), its box
