@@ -50,7 +50,7 @@ from snnrl.experiments import AGENTS, Protocol, ablation_protocol, train  # noqa
 from snnrl.registry import register, unregister                        # noqa: E402
 from snnrl.tasks import TASKS                                          # noqa: E402
 from snnrl.world import BOX_SIZE, FINGER_ABOVE, FINGER_WIDTH, PAD_BELOW  # noqa: E402
-from tune import parse_seeds                                           # noqa: E402
+from tune import low_start_configs, parse_seeds, success, validation_configs  # noqa: E402
 
 OPEN = 0.027           # m, half-opening that lets the box pass between the fingers
 NEAR = 0.03            # m, "within a few cm of the box"
@@ -229,6 +229,9 @@ def main(argv=None):
     parser.add_argument("--episodes", type=int, default=100, help="episodes per training environment")
     parser.add_argument("--block", type=int, default=100, help="episodes per table row")
     parser.add_argument("--dump", type=Path, help="write every knock's snapshots here (JSON)")
+    parser.add_argument("--trials", type=int, default=0,
+                        help="score best-check and final weights on tune.py's validation and low-start "
+                             "sets with this many trials each (0: not scored)")
     args = parser.parse_args(argv)
     if min(args.seeds) < 3:
         parser.error("seeds 0-2 are the reported ones: tune on 3 and up")
@@ -244,14 +247,23 @@ def main(argv=None):
     episodes, knocks = [], []
     for seed in args.seeds:
         WATCHES.clear()
+        cpu = time.process_time()
         result = train(task.name, args.agent, seed, protocol, progress=curve_printer(LEVELS))
+        cpu = time.process_time() - cpu
         (watch,) = WATCHES                                        # the training env's
         episodes.append(watch.episodes)
         knocks += [{"seed": seed, **k} for k in watch.knocks]
         if args.dump:
             args.dump.write_text(json.dumps(knocks, default=float))
-        print(f"seed {seed}: {result['wall_s']:.0f} s, best check {result['best_check']:.2f} at "
-              f"episode {result['best_episode']}, {result['env_steps']} steps", flush=True)
+        print(f"seed {seed}: {result['wall_s']:.0f} s ({cpu:.0f} s of one core), best check "
+              f"{result['best_check']:.2f} at episode {result['best_episode']}, {result['env_steps']} steps",
+              flush=True)
+        if args.trials:
+            sets = (validation_configs(args.task), low_start_configs(args.task))
+            scores = [" / ".join(f"{success(args.task, args.agent, result[f'{part}_actor'], protocol, c, args.trials, seed):.2f}"
+                                 for c in sets) for part in ("best", "final")]
+            print(f"validation / low start, {args.trials} trials: best check {scores[0]}, final {scores[1]}",
+                  flush=True)
         print(table([watch.episodes], args.block), flush=True)
         print("learning curve: " + ", ".join(f"{e}: {c:.2f}" + (f" (level {LEVELS[e]:.1f})" if e in LEVELS else "")
                                               for e, c in result["checks"]), flush=True)

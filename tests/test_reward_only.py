@@ -107,7 +107,7 @@ def test_grasped_and_between_starts_are_physical_states():
 
 
 def test_every_start_of_the_scheme_is_a_state_the_env_accepts_and_the_curriculum_moves_on():
-    run = replace(TASK.scheme, level_window=2, level_success=0.5).begin(TASK, 3)
+    run = TASK.scheme.begin(TASK, 3)
     env, rng, kinds = make_env("end_to_end_reward"), np.random.default_rng(1), []
     for k in range(30):
         options = run.start(jitter(TASK.train[k % 4], rng))
@@ -116,12 +116,12 @@ def test_every_start_of_the_scheme_is_a_state_the_env_accepts_and_the_curriculum
         kinds.append(run.kind)
         run.end({"success": True})
     assert {"held", "between", "curriculum"} <= set(kinds)
-    assert 0.0 < run.level <= 1.0 and run.levels == sorted(run.levels)
+    assert 0.0 < run.level <= 1.0 and run.levels == sorted(run.levels)   # success: moving away
     failing = TASK.scheme.begin(TASK, 3)
     for k in range(40):
         failing.start(jitter(TASK.train[k % 4], rng))
         failing.end({"success": False})
-    assert failing.level == 0.0                          # no success: the starts stay near
+    assert failing.level == 0.0 and failing.levels       # no success: the starts stay near
 
 
 def test_no_demonstrator_is_reachable_from_the_scheme(monkeypatch):
@@ -130,6 +130,7 @@ def test_no_demonstrator_is_reachable_from_the_scheme(monkeypatch):
     for name in ("demo_action", "demo_length", "fill_demos"):
         monkeypatch.setattr(pp, name, scripted)
     monkeypatch.setattr(snnrl.demo_ddpg.DemoDDPG, "__init__", scripted)
+    monkeypatch.setitem(TASKS, TASK.name, replace(TASK, scheme=replace(TASK.scheme, warmup_steps=8)))
     result = train("end_to_end_reward", "ddpg", 3, small_protocol(episodes=3))
     assert result["updates"] > 0 and len(result["curve"]["event"]) == 12
     run = TASK.scheme.begin(TASK, 0)
@@ -141,8 +142,8 @@ def test_no_demonstrator_is_reachable_from_the_scheme(monkeypatch):
 
 
 @pytest.mark.parametrize("field, value", [("her_k", -1), ("her_k", 1.5), ("held", 1.5), ("between", -0.1),
-                                          ("curriculum", "yes"), ("level_step", 0.0), ("level_window", 0),
-                                          ("level_success", 2.0), ("workspace", 1.1)])
+                                          ("curriculum", "yes"), ("level_up", 0.0), ("level_down", -0.1),
+                                          ("warmup_steps", -5), ("workspace", 1.1)])
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         RewardScheme(**{field: value})

@@ -29,14 +29,16 @@ Evaluation never uses a grasped start: the arm starts up and away, the box on th
 
 import math
 from collections import namedtuple
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from snnrl.env import angle, dist
 from snnrl.tasks.pick_place import PickPlaceEnv, signed, workspace_placement
-from snnrl.validate import check_fields, fraction, positive_int, whole
-from snnrl.world import OPENING_MAX, World, moved_beyond
+from snnrl.validate import check_fields, fraction, whole
+from snnrl.world import BOX_SIZE, OPENING_MAX, PAD_BELOW, World, moved_beyond
+
+CLEAR = 0.5 * BOX_SIZE + PAD_BELOW + 0.03    # m above the box centre: the fingers' lower ends 3 cm above it
 
 Sensed = namedtuple("Sensed", "r_dis box_x box_y holding phi_free knocked")
 Sensed.__doc__ = """What a state gives the reward besides the goal: R_dis, the box's (x, y),
@@ -146,17 +148,21 @@ class RewardScheme:
     """relabelled copies of every transition, HER's "future" goals (0: no relabelling)"""
     held: float = 0.25
     """share of episodes that start with the box held (a grasped start)"""
-    between: float = 0.25
+    between: float = 0.15
     """share of episodes that start with the open fingers around the box"""
     curriculum: bool = True
-    """the other episodes start between the box and the placement's start, at a fraction
-    `level` of the way that grows as they succeed (Florensa et al. 2017); False: at the start"""
-    level_step: float = 0.1
-    """how far the level moves each time it moves"""
-    level_window: int = 10
-    """curriculum episodes between moves of the level"""
-    level_success: float = 0.5
-    """the success over those episodes at which the level moves on"""
+    """the other episodes start on the approach from the box to the placement's start (up
+    clear of the box, then across: `along_approach`), at a fraction `level` of the way that
+    grows as they succeed (Florensa et al. 2017); False: at the placement's start"""
+    level_up: float = 0.05
+    """how far the level moves away from the box after a curriculum episode that succeeded"""
+    level_down: float = 0.02
+    """... and back towards it after one that failed: a staircase whose level settles where
+    about level_down / (level_up + level_down) of the episodes succeed (2/7: inside Florensa et
+    al.'s band of 0.1 to 0.9)"""
+    warmup_steps: int = 200
+    """uniformly random actions before the first update, in place of DDPGConfig.warmup_steps
+    (random actions around the box knock it within a few steps; None: DDPG's)"""
     workspace: float = 0.5
     """share of episodes placed over the whole workspace (DemoScheme's)"""
 
@@ -165,8 +171,8 @@ class RewardScheme:
         check_fields(self, {
             "her_k": (whole, "an integer >= 0"), "held": share, "between": share, "workspace": share,
             "curriculum": (lambda v: isinstance(v, bool), "True or False"),
-            "level_step": (fraction, "in (0, 1]"), "level_success": (fraction, "in (0, 1]"),
-            "level_window": (positive_int, "a positive integer")})
+            "level_up": (fraction, "in (0, 1]"), "level_down": (share[0], share[1]),
+            "warmup_steps": (lambda v: v is None or whole(v), "an integer >= 0 or None")})
         check_fields(self, {"between": (lambda v: self.held + v <= 1.0,
                                         f"at most 1 - held ({1.0 - self.held:g})")})
 
@@ -188,6 +194,8 @@ class RewardTraining:
 
     def learner(self, algorithm, actor, obs_dim, act_dim, protocol, rng, update_every):
         """The algorithm's relabelling learner (its own learner without relabelling)."""
+        if self.scheme.warmup_steps is not None:
+            protocol = replace(protocol, ddpg=replace(protocol.ddpg, warmup_steps=self.scheme.warmup_steps))
         if not self.scheme.her_k:
             return algorithm.build(actor, obs_dim, act_dim, protocol, rng, update_every)
         if algorithm.relabelling is None:
@@ -211,20 +219,31 @@ class RewardTraining:
             return {**options, "start": box[:2]}
         if self.level >= 1.0:
             return options
-        sx, sy = options["start"]
-        start = (box[0] + self.level * (sx - box[0]), box[1] + self.level * (sy - box[1]))
-        if World(start, box, opening=OPENING_MAX).overlaps_box():
-            return options                  # a finger or the palm would start inside the box
-        return {**options, "start": start}
+        return {**options, "start": along_approach(box, options["start"], self.level)}
 
     def end(self, info):
-        """After each episode: the curriculum's level moves on when its episodes succeed."""
+        """After each curriculum episode: the level moves away on success, back on failure."""
         s = self.scheme
-        if self.kind != "curriculum" or not s.curriculum or self.level >= 1.0:
+        if self.kind != "curriculum" or not s.curriculum:
             return
-        self.recent.append(bool(info["success"]))
-        if len(self.recent) == s.level_window:
-            if np.mean(self.recent) >= s.level_success:
-                self.level = min(1.0, round(self.level + s.level_step, 9))
-                self.levels.append(self.level)
-            self.recent = []
+        step = s.level_up if info["success"] else -s.level_down
+        self.level = min(1.0, max(0.0, round(self.level + step, 9)))
+        self.levels.append(self.level)
+
+
+def along_approach(box, start, level):
+    """The point a fraction `level` of the way along the approach from the box's centre to
+    `start`: straight up to CLEAR above the box, then straight to the start; from a start
+    lower than that, the straight line, lifted to CLEAR where a finger would be inside the
+    box. Geometry of the state space, no controller's path."""
+    (bx, by), (sx, sy) = box[:2], start
+    top = by + CLEAR
+    if sy < top:                                          # a start low beside the box
+        x, y = bx + level * (sx - bx), by + level * (sy - by)
+        return (x, top) if World((x, y), box, opening=OPENING_MAX).overlaps_box() else (x, y)
+    across = math.hypot(sx - bx, sy - top)
+    d = level * (CLEAR + across)
+    if d <= CLEAR:
+        return bx, by + d
+    f = (d - CLEAR) / across
+    return bx + f * (sx - bx), top + f * (sy - top)
