@@ -13,8 +13,9 @@ from runs import REACH, ROOT, TINY, metrics_of, reproduce, with_jobs, without_wa
 FIGURES = ["fig3_elliptical.png", "fig5_reach_success.png", "fig6_reach_time.png",
            "fig7_reach_heatmaps.png", "fig8_transfer_success.png", "fig9_transfer_time.png",
            "fig10_transfer_heatmaps.png", "fig11_end_to_end.png", "training_curves.png", "fig_spikes.png",
-           "fig11_end_to_end_learned.png",
-           *[f"episode_{task}_{agent}.gif" for task in ("reach", "transfer", "chained", "end_to_end_learned")
+           "fig11_end_to_end_learned.png", "fig11_end_to_end_reward.png",
+           *[f"episode_{task}_{agent}.gif" for task in ("reach", "transfer", "chained", "end_to_end_learned",
+                                                        "end_to_end_reward")
              for agent in ("hybrid", "ddpg")]]
 
 
@@ -59,7 +60,7 @@ def test_metrics_layout(first_run):
     assert metrics["machine_speed"] > 0
     from snnrl.tasks import env_settings   # the env settings the run trained under
     assert metrics["config"]["env"]["reach"] == json.loads(json.dumps(env_settings("reach")))
-    for task in ("reach", "transfer", "end_to_end", "chained", "end_to_end_learned"):
+    for task in ("reach", "transfer", "end_to_end", "chained", "end_to_end_learned", "end_to_end_reward"):
         for agent in ("hybrid", "ddpg"):
             entry = metrics[task][agent]
             for key in ("success_mean", "success_std"):
@@ -67,14 +68,15 @@ def test_metrics_layout(first_run):
             assert entry["time_mean"] is None or isinstance(entry["time_mean"], float)
             assert len(entry["per_env_success"]) == 10 and len(entry["per_env_time"]) == 10
             assert len(entry["seed_success"]) == 1
-    for key in ("reach", "transfer", "end_to_end", "chained", "reach_plain", "transfer_plain", "end_to_end_learned"):
+    for key in ("reach", "transfer", "end_to_end", "chained", "reach_plain", "transfer_plain", "end_to_end_learned",
+                "end_to_end_reward"):
         for agent in ("hybrid", "ddpg"):
             entry = metrics[key][agent]
             assert entry["success_ci"] is None and entry["time_ci"] is None   # one seed: no interval
         assert metrics["comparison"][key]["verdict"] == "cannot tell"
         assert metrics["comparison"][key]["difference_ci"] is None
     assert metrics["reach_plain"]["hybrid"]["training"]["updates"][0] > 0   # the paper's algorithm, trained
-    for task in ("reach", "transfer", "end_to_end_learned"):
+    for task in ("reach", "transfer", "end_to_end_learned", "end_to_end_reward"):
         for agent in ("hybrid", "ddpg"):
             g = metrics["generalisation"][task][agent]
             assert g["configs"] == 20 and g["trials"] == 1 and 0 <= g["success_mean"] <= 1
