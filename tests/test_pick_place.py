@@ -206,7 +206,7 @@ def test_diagnosis_and_study_run(tmp_path):
                       "--episodes", "1", "--block", "4")
     assert done.returncode == 0, done.stderr[-2000:]
     row = [line for line in done.stdout.splitlines() if line.startswith("| 1-4 |")][-1].split("|")
-    assert abs(float(row[3]) + float(row[4]) + float(row[5]) - 1.0) < 0.011   # goal, knock, timeout shares
+    assert abs(float(row[5]) + float(row[6]) + float(row[7]) - 1.0) < 0.011   # goal, knock, timeout shares
     assert run_script("e2e_diagnosis.py", "--seeds", "0").returncode != 0        # a reported seed
     done = run_script("e2e_study.py", "--lever", "no-bc", "--agent", "ddpg", "--seeds", "3", "--quick",
                       "--episodes", "1", "--trials", "1", "--out", str(tmp_path))

@@ -178,6 +178,17 @@ def test_the_task_is_evaluated_as_end_to_end():
     assert TASK.max_episode_steps == e2e.max_episode_steps and TASK.generalise and TASK.table == "end_to_end"
 
 
+def test_the_diagnosis_runs_with_a_lever_and_scores():
+    from test_pick_place import run_script
+    done = run_script("e2e_diagnosis.py", "--task", "end_to_end_reward", "--agent", "ddpg", "--seeds", "3",
+                      "--episodes", "1", "--block", "4", "--trials", "1", "--lever", '{"her_k": 2, "held": 0.5}')
+    assert done.returncode == 0, done.stderr[-2000:]
+    row = [line for line in done.stdout.splitlines() if line.startswith("| 1-4 |")][-1].split("|")
+    assert abs(float(row[5]) + float(row[6]) + float(row[7]) - 1.0) < 0.011   # goal, knock, timeout shares
+    assert '{"her_k": 2, "held": 0.5}' in done.stdout and "validation / low start, 1 trials" in done.stdout
+    assert "learning curve: 4: " in done.stdout and "of one core" in done.stdout
+
+
 def test_the_task_is_in_reproduces_outputs(tiny_run):
     out, stdout = tiny_run
     metrics = json.loads((out / "metrics.json").read_text())
