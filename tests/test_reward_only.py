@@ -203,4 +203,4 @@ def test_the_task_is_in_reproduces_outputs(tiny_run):
     assert set(metrics["comparison"]["end_to_end_reward"]) == set(metrics["comparison"]["end_to_end_learned"])
     assert (out / "fig11_end_to_end_reward.png").stat().st_size > 0
     report = (out / "REPORT.md").read_text()
-    assert "from the reward alone (design §17)" in report and "[end_to_end_reward ddpg seed 0]" in stdout
+    assert "| snnrl, reward only (design §17) |" in report and "[end_to_end_reward ddpg seed 0]" in stdout

@@ -137,6 +137,6 @@ END_TO_END_REWARD = register(Task(
     # no tie-breaking placements: the checks of a policy that fails run to the time limit, and
     # the budget is end_to_end_learned's twice (docs/tuning.md#end-to-end-from-the-reward-alone)
     evaluation=END_TO_END.evaluation, generalise=True, update_every=4, scheme=RewardScheme(),
-    table="end_to_end", row="from the reward alone (design §17)",
+    table="end_to_end", row="reward only (design §17)",
     figures=(Figure("end_to_end", "fig11_end_to_end_reward.png", "End-to-end from the reward alone "
                     "(beyond the paper), hybrid DDPG", "hybrid"),), views=True, training_cost=3.0))

@@ -190,7 +190,7 @@ class RewardTraining:
     def __init__(self, scheme, task, rng):
         self.scheme, self.task, self.rng = scheme, task, rng
         self.level = 0.0 if scheme.curriculum else 1.0
-        self.levels, self.recent, self.kind = [], [], None
+        self.levels, self.kind = [], None      # the level after each curriculum episode
 
     def learner(self, algorithm, actor, obs_dim, act_dim, protocol, rng, update_every):
         """The algorithm's relabelling learner (its own learner without relabelling)."""
