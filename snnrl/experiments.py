@@ -34,17 +34,23 @@ def plain_variants(agents=None):
     return {f"{a}-plain": a for a in agents if algorithm_of(AGENTS[a]) is DDPG_ALGORITHM}
 
 
-# The energy-aware spiking actor (design §9), trained beside the default on the tasks declared
-# `lean`: the smallest layers that solve them and the spike penalty, chosen on tuning seeds
-# (docs/energy.md); the other settings are the default's.
-LEAN = {"actor_hidden": (32, 32), "ddpg": {"spike_penalty": 0.5}}
+# The energy-aware actors (design §9), trained beside the default on the tasks declared `lean`,
+# per kind: the smallest layers that solve them in the study and, for the spiking actor, the
+# spike penalty chosen there on tuning seeds (docs/energy.md); the other settings the default's.
+LEAN = {"spiking": {"actor_hidden": (32, 32), "ddpg": {"spike_penalty": 0.5}},
+        "mlp": {"actor_hidden": (32, 32)}}
 
 
 def lean_variants(agents=None):
-    """The energy-aware variant of each spiking agent that DDPG trains: {label: agent}."""
+    """The energy-aware variant of each agent of a kind in LEAN that DDPG trains: {label: agent}."""
     agents = agents or AGENTS
     return {f"{a}-lean": a for a in agents
-            if AGENTS[a].kind == "spiking" and algorithm_of(AGENTS[a]) is DDPG_ALGORITHM}
+            if AGENTS[a].kind in LEAN and algorithm_of(AGENTS[a]) is DDPG_ALGORITHM}
+
+
+def lean_protocol(agent, protocol):
+    """The protocol of `agent`'s energy-aware variant: `protocol` with LEAN's changes of its kind."""
+    return ablation_protocol(protocol, LEAN[AGENTS[agent].kind])
 
 
 WHITE_NOISE = {"noise_theta": 0.0, "noise_start": 0.5}         # the former default noise

@@ -134,7 +134,7 @@ class Task:
     plain: bool = False
     """also train the paper's algorithm (plain DDPG) beside the default, row "<name>_plain" """
     lean: bool = False
-    """also train (a chain: evaluate) the energy-aware spiking actor beside the default, row
+    """also train (a chain: evaluate) the energy-aware actors beside the default, row
     "<name>_lean" (experiments.LEAN; design §9)"""
     table: str = None
     """the table the task is a row of (None: a table of its own)"""

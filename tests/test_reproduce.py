@@ -264,6 +264,6 @@ def test_the_plan_evaluates_the_spiking_actors_at_8_6_4_bits_and_the_mlp_actors_
     lean = [t for t in TASKS if TASKS[t].lean]   # the energy-aware actors at 8 bits (tests/test_lean.py)
     assert fixed == {("fixed_point", t, label, 0) for t in tasks
                      for label in ("hybrid-8bit", "hybrid-6bit", "hybrid-4bit", "ddpg-8bit")} | {
-                     ("fixed_point", t, "hybrid-lean-8bit", 0) for t in lean}
+                     ("fixed_point", t, f"{a}-lean-8bit", 0) for t in lean for a in ("hybrid", "ddpg")}
     assert jobs[("fixed_point", "reach", "ddpg-8bit", 0)].work is J.mlp_fixed_point_work
     assert jobs[("fixed_point", "reach", "hybrid-8bit", 0)].work is J.fixed_point_work

@@ -76,38 +76,46 @@ def like_for_like_section(metrics):
 
 
 def energy_aware_section(metrics):
-    """The energy-aware spiking actor (experiments.LEAN) on the tasks declared `lean`: its
-    success in float and at 8 bits, and against the default deep actor under each
-    accounting, with one sentence per accounting and task."""
+    """The energy-aware actors (experiments.LEAN) on the tasks declared `lean`: each one's
+    success in float and at 8 bits, and the two against each other under each accounting,
+    with one sentence per accounting and task."""
     lean = metrics.get("energy_aware")
     if not lean:
         return []
     t, b = (AGENTS[n] for n in (COMPARISONS[0].treatment, COMPARISONS[0].baseline))
     s, d = t.name, b.name
-    widths = "-".join(map(str, LEAN["actor_hidden"]))
-    penalty = LEAN.get("ddpg", {}).get("spike_penalty", 0.0)
-    words = [k for k in ACCOUNTING_WORDS if any(k in e.get("like_for_like", {}) for e in lean.values())]
-    lines = [f"**The energy-aware spiking actor: {widths}, spike penalty {penalty:g} (design §9), against "
-             f"the default deep actor**", "",
-             "| task | success (float) | success (8 bits) | SOPs / effective MACs | "
-             + " | ".join(f"{ACCOUNTING_WORDS[k]}, ratio" for k in words) + " |",
-             "|" + "---|" * (4 + len(words))]
+    same = lean.get("like_for_like", {})
+    words = [k for k in ACCOUNTING_WORDS if any(k in e for e in same.values())]
+    spiking, deep = LEAN.get(t.kind, {}), LEAN.get(b.kind, {})
+
+    def size(changes):
+        return "-".join(map(str, changes.get("actor_hidden", ())))
+    penalty = spiking.get("ddpg", {}).get("spike_penalty", 0.0)
+    lines = [f"**The energy-aware actors: spiking {size(spiking)} with spike penalty {penalty:g}, deep "
+             f"{size(deep)} (design §9)**", "",
+             f"| task | {t.short} float | {t.short} 8 bits | {b.short} float | {b.short} 8 bits | "
+             "SOPs / effective MACs | " + " | ".join(f"{ACCOUNTING_WORDS[k]}, ratio" for k in words) + " |",
+             "|" + "---|" * (6 + len(words))]
+
+    def success(agent, task, width):
+        x = lean.get(agent, {}).get(task, {}).get(width, {})
+        return f"{x['success_mean']:.3f} {ci(x.get('success_ci'))}".strip() if "success_mean" in x else "–"
+    tasks = list(dict.fromkeys(task for agent in (s, d) for task in lean.get(agent, {})))
     sentences = []
-    for task, e in lean.items():
-        f, q, a = e.get("float", {}), e.get("8", {}), e.get("like_for_like")
-        success = [f"{x['success_mean']:.3f} {ci(x.get('success_ci'))}".strip() if "success_mean" in x else "–"
-                   for x in (f, q)]
+    for task in tasks:
+        a = same.get(task)
         ops = f"{a['sops']:,.0f} / {a['effective_macs']:,.0f}" if a else "–"
         ratios = [f"{a[k]['ratio']:.2f}" if a and k in a else "–" for k in words]
-        lines.append(f"| {task} | {success[0]} | {success[1]} | {ops} | " + " | ".join(ratios) + " |")
+        lines.append(f"| {task} | {success(s, task, 'float')} | {success(s, task, '8')} | "
+                     f"{success(d, task, 'float')} | {success(d, task, '8')} | {ops} | " + " | ".join(ratios) + " |")
         if a:
-            sentences.append(f"{task.capitalize()}, the energy-aware actor against the default deep actor "
-                             f"({a['success'][d]:.3f} success): " + " ".join(
-                                 ratio_sentence(a[k], (s, d), ACCOUNTING_WORDS[k]) for k in words if k in a))
-    lines += ["", f"Trained beside the default ({t.label} with its own {widths} layers and the spike penalty "
-              "on its hidden layers' synaptic operations, back-propagated through STBP; the other settings "
-              "the default's), on the same seeds, evaluated on the same environments and trials; at 8 bits "
-              "as the table \"At the chip's precision\" quantises. The ratios are spiking / deep, both "
-              "counted as the like-for-like table counts them; the deep actor is the default's "
-              f"({b.label}).", "", *[x for sentence in sentences for x in (sentence, "")]]
+            sentences.append(f"{task.capitalize()} ({a['success'][s]:.3f} spiking, {a['success'][d]:.3f} deep): "
+                             + " ".join(ratio_sentence(a[k], (s, d), ACCOUNTING_WORDS[k]) for k in words if k in a))
+    lines += ["", f"Trained beside the default on the same seeds, evaluated on the same environments and "
+              f"trials, and at 8 bits as the table \"At the chip's precision\" quantises: {t.label} with "
+              f"{size(spiking)} layers and the spike penalty on its hidden layers' synaptic operations "
+              f"(back-propagated through STBP), {b.label} with {size(deep)} layers, the other settings the "
+              "default's: the cheapest sizes of each kind that solved reach and transfer on tuning seeds "
+              "(docs/energy.md). The ratios are spiking / deep, counted as the like-for-like table counts.",
+              "", *[x for sentence in sentences for x in (sentence, "")]]
     return lines

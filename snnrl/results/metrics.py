@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 
-from snnrl.experiments import AGENTS, COMPARISONS, LEAN, ablation_protocol, agent_protocol, summarise
+from snnrl.experiments import AGENTS, COMPARISONS, agent_protocol, lean_protocol, summarise
 from snnrl.placements import is_low_start
 from snnrl.results import stats
 from snnrl.fixed_point import pool_mismatch
@@ -21,8 +21,8 @@ from snnrl.tasks import TASKS, make_env
 
 def table_keys():
     """The rows of the tables, in declaration order: every task, "<task>_plain" (the paper's
-    algorithm) after each task declared `plain`, "<task>_lean" (the energy-aware spiking
-    actor) after each declared `lean`."""
+    algorithm) after each task declared `plain`, "<task>_lean" (the energy-aware actors)
+    after each declared `lean`."""
     return [key for name, task in TASKS.items() for key, wanted in
             ((name, True), (f"{name}_plain", task.plain), (f"{name}_lean", task.lean)) if wanted]
 
@@ -219,16 +219,16 @@ def like_for_like_metrics(rows, fixed_runs, metrics, protocol, task=None, varian
     energy.like_for_like): fp32 from the evaluations' counts (mean over seeds, as the energy
     entry's), int8 from the 8-bit evaluations' (pooled by actions), Loihi's figure from the
     8-bit spiking actors' own spikes (their bias axons included) against the deep actor on a
-    microcontroller; None without both kinds' counts. `variant` (suffix, protocol): the
-    comparison's spiking agent as the variant of rows "<task>_<suffix>" (the energy-aware
-    actor, suffix "lean") against the default deep actor."""
+    microcontroller; None without both kinds' counts. `variant` (suffix, protocol of an
+    agent): both agents as the variants of rows "<task>_<suffix>" (the energy-aware actors,
+    suffix "lean", lean_protocol)."""
     task, c = task or energy_task(), COMPARISONS[0] if COMPARISONS else None
     if task is None or c is None or (AGENTS[c.treatment].kind, AGENTS[c.baseline].kind) != ("spiking", "mlp"):
         return None
     env = make_env(task)
-    suffix, variant_protocol = variant or (None, protocol)
-    s_key = f"{task}_{suffix}" if suffix else task
-    s_label = f"{c.treatment}-{suffix}" if suffix else c.treatment
+    suffix, own = variant or (None, lambda agent, p: p)
+    s_key = d_key = f"{task}_{suffix}" if suffix else task
+    s_label, d_label = (f"{a}-{suffix}" if suffix else a for a in (c.treatment, c.baseline))
 
     def float_counts(key, agent, counted):
         extras = [r["extra"][counted] for r in rows.get((key, agent), []) if r["extra"].get(counted)]
@@ -239,7 +239,7 @@ def like_for_like_metrics(rows, fixed_runs, metrics, protocol, task=None, varian
         pooled = pooled_counts([a for r in runs for a in r["extra"]["integer_actors"]], counted)
         return pooled and pooled[counted]
 
-    s_own, d_own = agent_protocol(c.treatment, variant_protocol), agent_protocol(c.baseline, protocol)
+    s_own, d_own = (agent_protocol(a, own(a, protocol)) for a in (c.treatment, c.baseline))
     deep_sizes = (env.obs_dim,) + tuple(d_own.actor_hidden) + (env.act_dim,)
 
     def spiking_of(per_layer):
@@ -248,12 +248,13 @@ def like_for_like_metrics(rows, fixed_runs, metrics, protocol, task=None, varian
         return spiking_counts(sizes, s_own.timesteps, per_layer, readout)
 
     spikes = float_counts(s_key, c.treatment, "spikes_per_action")
-    nonzero = float_counts(task, c.baseline, "nonzero_per_action")
+    nonzero = float_counts(d_key, c.baseline, "nonzero_per_action")
     if spikes is None or nonzero is None:
         return None
-    spikes_8, nonzero_8 = integer_counts(s_label, "spikes_per_action"), integer_counts(c.baseline,
-                                                                                        "nonzero_per_action")
-    fixed = metrics.get("energy_aware", {}).get(task) if suffix else metrics.get("fixed_point", {}).get(task)
+    spikes_8, nonzero_8 = integer_counts(s_label, "spikes_per_action"), integer_counts(d_label,
+                                                                                       "nonzero_per_action")
+    fixed = (metrics.get("energy_aware", {}).get(c.treatment, {}).get(task) if suffix else
+             metrics.get("fixed_point", {}).get(task))
     chip = (fixed or {}).get("8", {}).get("energy")
     loihi = chip["energy_loihi_bias_axons_J"] if chip else None
     if loihi is None and not suffix:
@@ -263,31 +264,32 @@ def like_for_like_metrics(rows, fixed_runs, metrics, protocol, task=None, varian
                         deep_counts(deep_sizes, nonzero_8) if nonzero_8 else None, loihi)
     out["loihi_from"] = "8-bit" if chip else "float"
     out["success"] = {c.treatment: metrics.get(s_key, {}).get(c.treatment, {}).get("success_mean"),
-                      c.baseline: metrics.get(task, {}).get(c.baseline, {}).get("success_mean")}
+                      c.baseline: metrics.get(d_key, {}).get(c.baseline, {}).get("success_mean")}
     return out
 
 
 def energy_aware_metrics(rows, fixed_runs, metrics, protocol, suffix="lean"):
-    """The energy-aware spiking actor on the tasks declared `lean` (design §9): {task:
-    {"float": its evaluation's entry, "8": at 8 bits (precision_entry, Loihi's energy),
-    "like_for_like": against the default deep actor (like_for_like_metrics)}}; None
-    without its rows. `protocol`: the run's; the variant's is ablation_protocol(LEAN)."""
-    if not COMPARISONS or AGENTS[COMPARISONS[0].treatment].kind != "spiking":
+    """The energy-aware actors on the tasks declared `lean` (design §9): {agent: {task:
+    {"float": its evaluation's entry, "8": at 8 bits (precision_entry, energy)}},
+    "like_for_like": {task: the two against each other (like_for_like_metrics)}}; None
+    without their rows. `protocol`: the run's; a variant's is lean_protocol's."""
+    out = {}
+    for agent in AGENTS:
+        tail, label = f"_{suffix}", f"{agent}-{suffix}-"
+        own_rows = {(row_task(key), a): v for (key, a), v in rows.items() if key.endswith(tail) and a == agent}
+        if not own_rows:
+            continue
+        own_runs = {(k[0], k[1], k[2].replace(label, f"{agent}-"), k[3]): r
+                    for k, r in fixed_runs.items() if k[2].startswith(label)}
+        own_metrics = {row_task(k): v for k, v in metrics.items() if k.endswith(tail)}
+        out[agent] = fixed_point_metrics(own_runs, own_rows, own_metrics, lean_protocol(agent, protocol), agent)
+    if not out:
         return None
-    agent, tail = COMPARISONS[0].treatment, f"_{suffix}"
-    variant = ablation_protocol(protocol, LEAN)
-    own_rows = {(row_task(key), a): v for (key, a), v in rows.items() if key.endswith(tail)}
-    own_runs = {(k[0], k[1], k[2].replace(f"{agent}-{suffix}-", f"{agent}-"), k[3]): r
-                for k, r in fixed_runs.items() if k[2].startswith(f"{agent}-{suffix}-")}
-    own_metrics = {row_task(k): v for k, v in metrics.items() if k.endswith(tail)}
-    if not own_rows:
-        return None
-    out = fixed_point_metrics(own_runs, own_rows, own_metrics, variant, agent)
-    for task in list(out):
-        same = TASKS[task].trained and like_for_like_metrics(rows, fixed_runs, {**metrics, "energy_aware": out},
-                                                             protocol, task, (suffix, variant))
-        if same:
-            out[task]["like_for_like"] = same
+    same = {task: like_for_like_metrics(rows, fixed_runs, {**metrics, "energy_aware": out}, protocol, task,
+                                        (suffix, lean_protocol))
+            for task in TASKS if TASKS[task].lean and TASKS[task].trained}
+    if any(same.values()):
+        out["like_for_like"] = {t: v for t, v in same.items() if v}
     return out
 
 

@@ -44,7 +44,7 @@ def seeds_text(e):
 
 PLAIN_ROW = ("snnrl, the paper's algorithm (plain DDPG)", "plain, ", "under the paper's algorithm (plain DDPG)")
 DEFAULT_ROW = ("snnrl, default (TD3 stabilisers)", "", "with the TD3 stabilisers")
-LEAN_ROW = ("snnrl, energy-aware spiking actor (design §9)", "energy-aware, ", "with the energy-aware spiking actor")
+LEAN_ROW = ("snnrl, energy-aware actors (design §9)", "energy-aware, ", "with the energy-aware actors")
 
 
 def table_rows(task):

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from snnrl.ddpg import DDPGConfig
-from snnrl.experiments import ABLATIONS, AGENTS, LEAN, Protocol, ablation_protocol, lean_variants, plain_variants
+from snnrl.experiments import ABLATIONS, AGENTS, Protocol, ablation_protocol, lean_protocol, lean_variants, plain_variants
 from snnrl.run import jobs as J
 from snnrl.run.executors import make_executor, require_cluster
 from snnrl.files import FolderLock, remove_stale_temporaries
@@ -150,9 +150,8 @@ def training_variants(options, protocol):
     variants = [(task, agent, None, protocol) for task in trained for agent in agents]
     variants += [(task, agent, label, plain) for task in trained if TASKS[task].plain and task in only
                  for label, agent in plain_variants(agents).items()]
-    lean = ablation_protocol(protocol, LEAN)
-    variants += [(task, agent, label, lean) for task in lean_tasks(options) for label, agent in
-                 lean_variants(agents).items()]
+    variants += [(task, agent, label, lean_protocol(agent, protocol)) for task in lean_tasks(options)
+                 for label, agent in lean_variants(agents).items()]
     if options.ablations:
         variants += [(task, agent, label, ablation_protocol(protocol, changes))
                      for label, (task, agent, changes) in ABLATIONS.items()]
@@ -184,12 +183,12 @@ def job_list(options, protocol, out, seeds):
     fixed = [J.fixed_point_job(out, t, a, s, protocol, bits, AGENTS[a].kind) for t in only if TASKS[t].fixed_point
              for a in agents for bits in J.fixed_point_bits(AGENTS[a].kind) for s in seeds]
     # the energy-aware actors: their chains, and at 8 bits wherever they run (design §9)
-    lean, variants = ablation_protocol(protocol, LEAN), lean_variants(agents)
+    variants = lean_variants(agents)
     lean_only = [t for t in only if TASKS[t].lean and all(p in lean_tasks(options) for p in TASKS[t].chain)]
-    chained += [J.evaluation_job(out, c, a, s, lean, label) for c in lean_only if TASKS[c].chain
-                for label, a in variants.items() for s in seeds]
-    fixed += [J.fixed_point_job(out, t, a, s, lean, 8, AGENTS[a].kind, label) for t in lean_only
-              for label, a in variants.items() for s in seeds]
+    chained += [J.evaluation_job(out, c, a, s, lean_protocol(a, protocol), label) for c in lean_only
+                if TASKS[c].chain for label, a in variants.items() for s in seeds]
+    fixed += [J.fixed_point_job(out, t, a, s, lean_protocol(a, protocol), 8, AGENTS[a].kind, label)
+              for t in lean_only for label, a in variants.items() for s in seeds]
     return trainings + evaluations + generalisation + chained + fixed
 
 
