@@ -54,7 +54,8 @@ from snnrl.results.energy import (ACCOUNTING_WORDS, ACCOUNTINGS, chip_energy, co
 TRIALS = 5    # jittered trials per validation configuration (docs/tuning.md)
 # the grid, cheapest-to-train and most informative first: kind-width[-T]
 CELLS = ("spiking-64-5", "mlp-64", "mlp-32", "spiking-64-3", "mlp-256", "spiking-256-5",
-         "spiking-32-5", "spiking-128-5", "mlp-128")
+         "spiking-32-5", "spiking-32-5-p0.5", "spiking-32-5-p2", "spiking-32-5-x50", "spiking-32-5-x80",
+         "spiking-32-5-p0.5-x50", "spiking-32-5-p0.5-x80", "mlp-32-x50", "mlp-32-x80", "spiking-128-5", "mlp-128")
 
 
 def agent_of_kind(kind):
@@ -301,6 +302,20 @@ def write_report(rows, missing, args, argv):
 TABLE_START, TABLE_END = "<!-- energy_study:start -->", "<!-- energy_study:end -->"   # what --table rewrites
 
 
+def frontier(rows, r, key, success_key):
+    """Whether no other cell of r's task and kind is at least as cheap and as successful."""
+    group = [o for o in rows if o["task"] == r["task"] and parse_cell(o["cell"]).kind == parse_cell(r["cell"]).kind]
+    return not any(o is not r and o[key] <= r[key] and o[success_key] >= r[success_key]
+                   and (o[key], o[success_key]) != (r[key], r[success_key]) for o in group)
+
+
+def short_label(cell):
+    """"32, T5, p0.5, x50": a cell's label in the figure."""
+    c = parse_cell(cell)
+    return ", ".join([str(c.width)] + ([f"T{c.timesteps}"] if c.timesteps else [])
+                     + ([f"p{c.penalty:g}"] if c.penalty else []) + ([f"x{c.prune}"] if c.prune else []))
+
+
 def pareto(rows, cols, path):
     """Success against energy per action, one panel per accounting, both kinds, both tasks."""
     import matplotlib
@@ -316,8 +331,10 @@ def pareto(rows, cols, path):
             kind = parse_cell(r["cell"])[0]
             ax.scatter(r[key] * 1e9, r[success_key], color=colors[kind], marker=markers.get(r["task"], "^"),
                        label=f"{r['task']}, {KIND_WORDS[kind]}")
-            ax.annotate(label(r["cell"]).split(" ", 1)[1], (r[key] * 1e9, r[success_key]), fontsize=6,
-                        xytext=(3, 3), textcoords="offset points")
+            if frontier(rows, r, key, success_key):   # the cells no other of its group beats: named
+                ax.annotate(short_label(r["cell"]), (r[key] * 1e9, r[success_key]), fontsize=6,
+                            xytext=(3, -8 if kind == "mlp" else 3), textcoords="offset points",
+                            color=colors[kind])
         ax.set_xscale("log")
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("nJ per action")
@@ -327,7 +344,10 @@ def pareto(rows, cols, path):
     handles = {h.get_label(): h for ax in axes for h in ax.collections}
     for ax in spare:
         ax.axis("off")
-    (spare[0] if len(spare) else axes[-1]).legend(handles.values(), handles.keys(), fontsize=9, loc="center")
+    (spare[0] if len(spare) else axes[-1]).legend(handles.values(), handles.keys(), fontsize=9, loc="center",
+                                                   title="named: the cheapest cells\nfor their success "
+                                                         "(p: spike penalty,\nx: % of weights pruned)",
+                                                   title_fontsize=8)
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
