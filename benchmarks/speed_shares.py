@@ -33,6 +33,7 @@ from statistics import median
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from snnrl.results.metrics import row_task  # noqa: E402
 from snnrl.blas import single_thread  # noqa: E402
 from snnrl.experiments import AGENTS, Protocol  # noqa: E402
 from snnrl.run import speed  # noqa: E402
@@ -67,7 +68,7 @@ def training_counts(metrics):
     episodes = metrics["config"]["protocol"]["episodes_per_env"]
     rows = []
     for key, entries in metrics.items():
-        task = key.removesuffix("_plain")
+        task = row_task(key)
         if task not in TASKS or not isinstance(entries, dict):
             continue
         for agent, entry in entries.items():

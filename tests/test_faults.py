@@ -205,7 +205,19 @@ def gone_within(pids, seconds=10):
 
 
 @linux_only
-@pytest.mark.parametrize("moment", ["(1/4 trainings)", "(4/4 trainings)"])   # run.log.RunProgress
+def reach_trainings():
+    """How many trainings REACH's run has (its progress line counts them: run.log.RunProgress)."""
+    from pathlib import Path
+
+    from snnrl.run.plan import Options, job_list, make_protocol
+    options = Options(quick=True, only=("reach",), episodes=1, trials=1)
+    return sum(j.name[0] == "train" for j in job_list(options, make_protocol(options), Path("out"), [0]))
+
+
+TRAININGS = reach_trainings()
+
+
+@pytest.mark.parametrize("moment", [f"(1/{TRAININGS} trainings)", f"({TRAININGS}/{TRAININGS} trainings)"])
 def test_a_run_killed_with_sigkill_leaves_no_process_and_resumes_to_the_same_metrics(
         clean_run, tmp_path, moment):
     proc = start_run(tmp_path)
@@ -223,7 +235,7 @@ def test_a_run_killed_with_sigkill_leaves_no_process_and_resumes_to_the_same_met
 @linux_only
 def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_it_finished(clean_run, tmp_path):
     proc = start_run(tmp_path)
-    read_until(proc, "(1/4 trainings)")
+    read_until(proc, f"(1/{TRAININGS} trainings)")
     workers = children(proc.pid)
     proc.send_signal(signal.SIGINT)
     rest, _ = proc.communicate(timeout=30)
