@@ -239,7 +239,7 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_it_finished(clean_run, tmp_
     workers = children(proc.pid)
     proc.send_signal(signal.SIGINT)
     rest, _ = proc.communicate(timeout=30)
-    assert proc.returncode == 130
+    assert proc.returncode == 130, rest[-3000:]
     assert "[run] interrupted" in rest and "Traceback" not in rest
     assert gone_within(workers) == []
     assert list((tmp_path / "checkpoints").glob("*.npz"))        # what it had finished is kept
@@ -276,3 +276,27 @@ def test_the_lock_is_held_for_the_run_and_released_after(tmp_path):
     with FolderLock(tmp_path):
         assert (tmp_path / ".lock").read_text().strip() == str(os.getpid())
     assert not (tmp_path / ".lock").exists()
+
+
+def test_a_ctrl_c_whose_exception_python_dropped_still_stops_the_job_loop(tmp_path):
+    """KeyboardInterrupt raised inside a __del__ is dropped by Python; the handler of
+    executors.catching_interrupts marks the run interrupted, and the job loop stops at its
+    next turn, before any further job runs."""
+    from snnrl.run import executors
+    from snnrl.run import jobs as J
+
+    class DropsItsExceptions:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)   # the handler raises here: dropped
+            time.sleep(0.2)
+
+    ran = []
+    job = J.Job(("train", "reach", "x", 0), tmp_path / "x.npz", lambda log: ran.append(1) or {},
+                lambda results: (), lambda path, results: None, lambda path, result: None)
+    with executors.catching_interrupts():
+        DropsItsExceptions()                      # collected at once: its __del__ runs
+        assert executors.INTERRUPTED.is_set()
+        with pytest.raises(KeyboardInterrupt):
+            J.run_jobs([job], executors.InlineExecutor(), log=lambda line: None)
+    assert ran == []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # restored

@@ -17,12 +17,35 @@ import signal
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
 from snnrl import blas
 from snnrl.commands import extra_hint
 from snnrl.run.log import say
 
 PR_SET_PDEATHSIG = 1     # linux/prctl.h
+INTERRUPTED = threading.Event()   # a Ctrl-C that the run's main process received
+
+
+@contextmanager
+def catching_interrupts():
+    """Ctrl-C raises KeyboardInterrupt at once, as by default, and sets INTERRUPTED, which
+    the job loop checks at each turn (jobs.run_jobs): Python drops an exception raised
+    inside a __del__ or a weakref callback (a file the garbage collector closes), and Ctrl-C
+    must stop the run all the same. Outside the main thread signals are not ours to take."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupted(signum, frame):
+        INTERRUPTED.set()
+        raise KeyboardInterrupt
+    INTERRUPTED.clear()
+    previous = signal.signal(signal.SIGINT, interrupted)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _die_with(parent):

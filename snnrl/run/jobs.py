@@ -23,6 +23,7 @@ from snnrl import int_mlp
 from snnrl.experiments import (SpikeTally, agent_of, agent_protocol, evaluate, evaluate_chained, load_actor,
                                progress_printer, summarise, train)
 from snnrl.placements import GENERALISATION_SEED
+from snnrl.run.executors import INTERRUPTED
 from snnrl.files import UnreadableFile
 from snnrl.checkpoints import OtherSettings, as_json, load_training, save_training
 from snnrl.run.formats import digest, load_records, save_records
@@ -313,6 +314,8 @@ def run_jobs(jobs, executor, retrain=False, log=say, started=None, progress=None
 
     try:
         while waiting or running:
+            if INTERRUPTED.is_set():   # a Ctrl-C whose KeyboardInterrupt was dropped (executors)
+                raise KeyboardInterrupt
             ready = [job for job in waiting if all(d in results for d in job.deps)]
             for job in ready:
                 waiting.remove(job)

@@ -26,7 +26,7 @@ import numpy as np
 from snnrl.ddpg import DDPGConfig
 from snnrl.experiments import ABLATIONS, AGENTS, Protocol, ablation_protocol, lean_protocol, lean_variants, plain_variants
 from snnrl.run import jobs as J
-from snnrl.run.executors import make_executor, require_cluster
+from snnrl.run.executors import catching_interrupts, make_executor, require_cluster
 from snnrl.files import FolderLock, remove_stale_temporaries
 from snnrl.run.log import RunProgress, say
 from snnrl.run.outputs import write_outputs
@@ -248,7 +248,8 @@ def run(options, log=say):
             f"{REFERENCE_RUN['speed']:,} steps/s on {REFERENCE_RUN['processes']} processes)")
         progress = RunProgress([j.name for j in jobs], costs, unit, started, log)
         try:
-            results, redone = J.run_jobs(jobs, executor, options.retrain, log=log, progress=progress)
+            with catching_interrupts():
+                results, redone = J.run_jobs(jobs, executor, options.retrain, log=log, progress=progress)
         except BaseException:
             executor.close(abandon=True)
             raise
