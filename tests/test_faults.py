@@ -179,9 +179,12 @@ def alive(pid):
 
 
 def start_run(out, *extra):
+    """reproduce.py as a terminal's foreground command starts it: Ctrl-C not ignored, even
+    when the tests run as a background job (which starts with SIGINT ignored)."""
     return subprocess.Popen([sys.executable, str(ROOT / "reproduce.py"), *with_jobs(REACH, 2),
                              "--out", str(out), *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def read_until(proc, text, timeout=240):
@@ -290,6 +293,7 @@ def test_a_ctrl_c_whose_exception_python_dropped_still_stops_the_job_loop(tmp_pa
             os.kill(os.getpid(), signal.SIGINT)   # the handler raises here: dropped
             time.sleep(0.2)
 
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)   # as a foreground run has it
     ran = []
     job = J.Job(("train", "reach", "x", 0), tmp_path / "x.npz", lambda log: ran.append(1) or {},
                 lambda results: (), lambda path, results: None, lambda path, result: None)
@@ -300,3 +304,14 @@ def test_a_ctrl_c_whose_exception_python_dropped_still_stops_the_job_loop(tmp_pa
             J.run_jobs([job], executors.InlineExecutor(), log=lambda line: None)
     assert ran == []
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # restored
+    signal.signal(signal.SIGINT, before)
+
+
+def test_a_run_started_with_ctrl_c_ignored_keeps_ignoring_it():
+    from snnrl.run import executors
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)   # as a shell starts a background job
+    try:
+        with executors.catching_interrupts():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)

@@ -32,8 +32,10 @@ def catching_interrupts():
     """Ctrl-C raises KeyboardInterrupt at once, as by default, and sets INTERRUPTED, which
     the job loop checks at each turn (jobs.run_jobs): Python drops an exception raised
     inside a __del__ or a weakref callback (a file the garbage collector closes), and Ctrl-C
-    must stop the run all the same. Outside the main thread signals are not ours to take."""
-    if threading.current_thread() is not threading.main_thread():
+    must stop the run all the same. Outside the main thread signals are not ours to take,
+    and a process started with Ctrl-C ignored (a shell's background job) keeps ignoring it."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         yield
         return
 
