@@ -112,8 +112,9 @@ def test_the_penalty_lowers_the_activity():
     obs = np.random.default_rng(5).uniform(-1, 1, (8, 3)).astype(np.float32)
     after = {}
     for penalty in (0.0, 50.0):
-        agent = small_agent(penalty)
-        start = float(agent.actor(obs).data.sum()) and float(agent.actor.activity.data.mean())
+        agent = small_agent(penalty)   # the same initial weights for both penalties
+        agent.actor(obs)
+        start = float(agent.actor.activity.data.mean())
         for _ in range(40):
             agent._actor_step(obs)
         agent.actor(obs)
