@@ -199,3 +199,54 @@ def test_the_shares_are_derived_from_every_training_and_evaluation_of_a_run(tiny
             f"{updates:,} updates, {evaluated:,} evaluation steps") in done.stdout
     shares = ast.literal_eval(done.stdout.split("SHARES = ", 1)[1].splitlines()[0])
     assert set(shares) == set(speed.PARTS) and sum(shares.values()) == pytest.approx(1.0, abs=1e-9)
+
+
+def counted_rates(counter):
+    """A stand-in for measure_rates in forked readers: the k-th call reads k times the
+    reference machine (each reader a different machine, so the mean is visible)."""
+    def rates(rng, **counts):
+        with counter.get_lock():
+            counter.value += 1
+            k = counter.value
+        return {p: r * k for p, r in speed.REFERENCE_RATES.items()}
+    return rates
+
+
+def test_readers_at_once_give_the_mean_of_their_speeds_and_rates(monkeypatch):
+    import multiprocessing
+    counter = multiprocessing.get_context("fork").Value("i", 0)
+    monkeypatch.setattr(speed, "measure_rates", counted_rates(counter))
+    reading = speed.measure_together(3)
+    assert counter.value == 3                                  # every reader measured once
+    assert reading.speed == pytest.approx(speed.REFERENCE_SPEED * (1 + 2 + 3) / 3, rel=1e-12)
+    assert reading.rates == pytest.approx({p: 2 * r for p, r in speed.REFERENCE_RATES.items()}, rel=1e-12)
+
+
+def test_a_failing_reader_or_a_bad_count_is_named(monkeypatch):
+    def broken(rng, **counts):
+        raise MemoryError("no room")
+    monkeypatch.setattr(speed, "measure_rates", broken)
+    with pytest.raises(RuntimeError, match="a machine-speed reader failed: MemoryError: no room"):
+        speed.measure_together(2)
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="processes must be a positive integer"):
+            speed.measure_together(bad)
+
+
+def test_a_run_of_several_processes_reads_with_as_many_readers(monkeypatch):
+    asked, lines = [], []
+    monkeypatch.setattr(speed, "measure_together", lambda n: asked.append(n) or reading(9_000.0))
+    readings = speed.Readings(0.0, lines.append, measure=None, readers=2)
+    readings.read("at the start")
+    assert asked == [2] and readings.entries[0]["readers"] == 2
+    assert "(design §8; 12,000 on the reference machine, 2 readers at once)" in lines[0]
+
+
+def test_the_report_says_how_many_readers_read_at_once():
+    from snnrl.results.report import speed_text
+    entry = {"at": "at the start", "seconds": 0.0, "speed": 9_000.0, "rates": dict(speed.REFERENCE_RATES)}
+    for readers, words in ((2, "reference machine, each reading 2 readers at once as the run's 2 processes): "),
+                           (1, "(design §8; 12,000 on the reference machine): 9,000 at the start")):
+        summary = speed.run_speed([dict(entry, readers=readers)], 60.0)
+        text = speed_text({"speed": summary, "machine_speed": 11_000.0, "normalised_minutes": 1.0})[0]
+        assert words in text

@@ -246,7 +246,9 @@ def speed_text(metrics):
     if not speed:
         return []
     readings = ", ".join(f"{r['speed']:,.0f} {r['at']}" for r in speed["readings"])
-    text = (f"**Machine speed** (design §8; {REFERENCE_SPEED:,} on the reference machine): {readings}; "
+    readers = speed["readings"][0].get("readers", 1)
+    together = f", each reading {readers} readers at once as the run's {readers} processes" if readers > 1 else ""
+    text = (f"**Machine speed** (design §8; {REFERENCE_SPEED:,} on the reference machine{together}): {readings}; "
             f"min {speed['min']:,.0f}, max {speed['max']:,.0f}, {speed['mean']:,.0f} over the run's time. "
             f"In the older unit S, reach control steps/s on one core at the start: {metrics['machine_speed']:,.0f} "
             f"({speed['reach_min']:,.0f} to {speed['reach_max']:,.0f} over the readings), "

@@ -9,7 +9,8 @@ algorithm (plain DDPG) beside the default on the tasks declared `plain`, the abl
 asked; then what needs the trainings: evaluations, generalisation evaluations, chained
 evaluations, the spiking actors at 8, 6 and 4 bits and the MLP actors at 8 on the tasks
 declared `fixed_point` (design §15, §9). `run` takes the output folder's lock, measures the machine's speed
-(snnrl.run.speed; again after the jobs and after the outputs), runs the jobs on the executor
+(snnrl.run.speed, as many readers at once as it has processes; again after the jobs and
+after the outputs), runs the jobs on the executor
 (snnrl.run.executors) and writes the outputs (snnrl.run.outputs).
 
     plan (Options -> jobs) -> run_jobs (jobs -> executor -> files under out/) -> outputs
@@ -234,7 +235,7 @@ def run(options, log=say):
     check_writable(out)
     with FolderLock(out):
         remove_stale_temporaries(out)
-        readings = Readings(started, log)
+        readings = Readings(started, log, measure=None, readers=options.jobs)   # as many as its processes
         speed = readings.read("at the start").rates["pymunk"]   # the plan's estimate is in S
         jobs = job_list(options, protocol, out, seeds)
         executor = make_executor(options.jobs, options.dask)

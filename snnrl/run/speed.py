@@ -18,11 +18,18 @@ The parts, each on one core (one BLAS thread) on inputs drawn from the one gener
     evaluation     control steps/s of lockstep evaluation steps (evaluation.rollout's work):
                    each actor noise-free on EVALUATION_ENVS reach environments in one batch
 
+A run of N processes takes its readings with N readers at once (`measure_together`), each
+on a core of its own if the machine has them free: what other work takes from the run's
+processes it takes from the readers too, so a busy core lowers the speed as it lengthens
+the run (design §8).
+
 The run's time here is the reference run's there times sum_p share_p x reference_p / rate_p
 (each part's time scales with its own rate), so the speed is REFERENCE_SPEED over that sum.
 """
 
 import math
+import multiprocessing
+import queue
 import time
 from dataclasses import dataclass
 
@@ -182,21 +189,60 @@ def measure(rng=None, **counts):
     return Reading(combine(rates), rates)
 
 
+def _reader(barrier, results, index):
+    """One of measure_together's readers: start with the others, report this reading's rates."""
+    try:
+        barrier.wait(timeout=60)
+        results.put((index, measure_rates(np.random.default_rng(0))))
+    except BaseException as err:   # the parent raises it; a reader never hangs the run
+        results.put((index, f"{type(err).__name__}: {err}"))
+
+
+def measure_together(processes=1, timeout=120.0):
+    """One Reading of `processes` readers at once, each a forked process timing the same
+    work: the speed is the mean of theirs, each rate the mean of theirs (one: measure())."""
+    check_counts(processes=processes)
+    if processes == 1:
+        return measure()
+    context = multiprocessing.get_context("fork")
+    barrier, results = context.Barrier(processes), context.Queue()
+    readers = [context.Process(target=_reader, args=(barrier, results, k), daemon=True) for k in range(processes)]
+    for reader in readers:
+        reader.start()
+    try:
+        rates = [results.get(timeout=timeout)[1] for _ in readers]
+    except queue.Empty:
+        raise RuntimeError(f"a machine-speed reader gave no reading within {timeout:.0f} s") from None
+    finally:
+        for reader in readers:
+            reader.join(timeout=5)
+            if reader.is_alive():
+                reader.kill()
+    failed = [r for r in rates if isinstance(r, str)]
+    if failed:
+        raise RuntimeError(f"a machine-speed reader failed: {failed[0]}")
+    return Reading(float(np.mean([combine(r) for r in rates])),
+                   {p: float(np.mean([r[p] for r in rates])) for p in PARTS})
+
+
 class Readings:
     """A run's readings of the machine speed, each logged as it is taken (`measure`: a
     function returning a Reading; a test's may return fixed ones)."""
 
-    def __init__(self, started, log, measure=measure, clock=time.time):
-        self.started, self.log, self.measure, self.clock = started, log, measure, clock
+    def __init__(self, started, log, measure=measure, clock=time.time, readers=1):
+        self.started, self.log, self.clock, self.readers = started, log, clock, readers
+        self.measure = (lambda: measure_together(readers)) if measure is None else measure
         self.entries = []
 
     def read(self, at):
         """Measure now; `at` names the moment ("at the start", "after the jobs", ...)."""
         reading = self.measure()
         self.entries.append({"at": at, "seconds": self.clock() - self.started, "speed": reading.speed,
-                             "rates": reading.rates})
+                             "rates": reading.rates, "readers": self.readers})
+        together = f", {self.readers} readers at once" if self.readers > 1 else ""
         self.log(f"[run] machine speed {reading.speed:,.0f} {at} (design §8; {REFERENCE_SPEED:,} on the "
-                 f"reference machine); reach {reading.rates['pymunk']:,.0f} control steps/s on one core, the older S")
+                 f"reference machine{together}); reach {reading.rates['pymunk']:,.0f} control steps/s on one core, "
+                 f"the older S")
         return reading
 
     def summary(self, wall_s):
