@@ -34,10 +34,13 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from snnrl.env import angle, dist
+from snnrl.exploration import FingerNoise, ParameterNoise
 from snnrl.tasks.pick_place import PickPlaceEnv, signed, workspace_placement
 from snnrl.validate import check_fields, fraction, whole
 from snnrl.world import BOX_SIZE, OPENING_MAX, PAD_BELOW, World, moved_beyond
 
+EXPLORATIONS = ("action", "fingers", "parameters")
+FINGERS = 2                                  # the action's entry of the fingers' set-point (end_to_end's)
 CLEAR = 0.5 * BOX_SIZE + PAD_BELOW + 0.03    # m above the box centre: the fingers' lower ends 3 cm above it
 
 Sensed = namedtuple("Sensed", "r_dis box_x box_y holding phi_free knocked")
@@ -165,6 +168,10 @@ class RewardScheme:
     (random actions around the box knock it within a few steps; None: DDPG's)"""
     workspace: float = 0.5
     """share of episodes placed over the whole workspace (DemoScheme's)"""
+    exploration: str = "action"
+    """how the learner explores past its warm-up: "action", its noise on every action entry;
+    "fingers", that noise on the fingers' set-point only; "parameters", adaptive
+    parameter-space noise (snnrl.exploration)"""
 
     def __post_init__(self):
         share = (lambda v: isinstance(v, (int, float)) and 0.0 <= v <= 1.0, "a number in [0, 1]")
@@ -172,12 +179,18 @@ class RewardScheme:
             "her_k": (whole, "an integer >= 0"), "held": share, "between": share, "workspace": share,
             "curriculum": (lambda v: isinstance(v, bool), "True or False"),
             "level_up": (fraction, "in (0, 1]"), "level_down": (share[0], share[1]),
-            "warmup_steps": (lambda v: v is None or whole(v), "an integer >= 0 or None")})
+            "warmup_steps": (lambda v: v is None or whole(v), "an integer >= 0 or None"),
+            "exploration": (lambda v: v in EXPLORATIONS, f"one of {', '.join(EXPLORATIONS)}")})
         check_fields(self, {"between": (lambda v: self.held + v <= 1.0,
                                         f"at most 1 - held ({1.0 - self.held:g})")})
 
     def settings(self):
-        return asdict(self)
+        """The fields, but an exploration at its default (a later field, recorded only
+        when it is not, so the checkpoints made before it stay valid)."""
+        fields = asdict(self)
+        if fields["exploration"] == "action":
+            del fields["exploration"]
+        return fields
 
     def begin(self, task, seed):
         """The per-training state: its own random stream, so the agent's stay as they are."""
@@ -197,13 +210,22 @@ class RewardTraining:
         if self.scheme.warmup_steps is not None:
             protocol = replace(protocol, ddpg=replace(protocol.ddpg, warmup_steps=self.scheme.warmup_steps))
         if not self.scheme.her_k:
-            return algorithm.build(actor, obs_dim, act_dim, protocol, rng, update_every)
+            return self.exploring(algorithm.build(actor, obs_dim, act_dim, protocol, rng, update_every))
         if algorithm.relabelling is None:
             raise ValueError(f"task {self.task.name!r} relabels goals; the algorithm {algorithm.name!r} "
                              f"has no relabelling learner (Algorithm.relabelling)")
         env = self.task.env()
-        return algorithm.relabelling(actor, obs_dim, act_dim, protocol, rng, update_every,
-                                     relabel=env.relabel, achieved=env.achieved, k=self.scheme.her_k)
+        return self.exploring(algorithm.relabelling(actor, obs_dim, act_dim, protocol, rng, update_every,
+                                                    relabel=env.relabel, achieved=env.achieved,
+                                                    k=self.scheme.her_k))
+
+    def exploring(self, learner):
+        """The learner, acting as the scheme's `exploration` says (snnrl.exploration)."""
+        if self.scheme.exploration == "fingers":
+            return FingerNoise(learner, dims=(FINGERS,))
+        if self.scheme.exploration == "parameters":    # a stream of its own: the starts' stay as they are
+            return ParameterNoise(learner, self.rng.spawn(1)[0])
+        return learner
 
     def start(self, options):
         """The episode's reset options: over the workspace, `workspace` of them; held,
