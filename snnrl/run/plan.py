@@ -119,8 +119,9 @@ def machine_speed(steps=2000):
 
 # The cost of a run, in the plan's units: a training costs its task's and its agent's
 # training_cost times its episodes per environment; an evaluation, EVALUATION_COST. A unit's
-# seconds come from the last full default run (README Results), scaled by the machine speed.
-REFERENCE_RUN = {"minutes": 36.1, "speed": 11_922, "processes": 2}   # 2026-12-18, f4b14e4
+# seconds come from the last full default run (README Results), scaled by the machine speed
+# (snnrl.run.speed; the run's mean over its readings).
+REFERENCE_RUN = {"minutes": 68.0, "speed": 11_083, "processes": 2}   # 2026-12-20, 1c16bf7
 EVALUATION_COST = 5.0   # an evaluation job against a training of cost 1 x 1 x 100 episodes: 5%
 
 
@@ -133,7 +134,7 @@ def job_costs(options, protocol, jobs):
 
 
 def seconds_per_cost(speed, processes):
-    """Wall seconds per unit of cost on `processes` at `speed` (machine_speed), from
+    """Wall seconds per unit of cost on `processes` at `speed` (snnrl.run.speed's), from
     REFERENCE_RUN: the default run's cost took its minutes there."""
     default = Options()
     protocol = make_protocol(default)
@@ -236,7 +237,7 @@ def run(options, log=say):
     with FolderLock(out):
         remove_stale_temporaries(out)
         readings = Readings(started, log, measure=None, readers=options.jobs)   # as many as its processes
-        speed = readings.read("at the start").rates["pymunk"]   # the plan's estimate is in S
+        speed = readings.read("at the start").speed
         jobs = job_list(options, protocol, out, seeds)
         executor = make_executor(options.jobs, options.dask)
         where = f"the Dask cluster at {options.dask}" if options.dask else f"{options.jobs} processes"
@@ -245,8 +246,8 @@ def run(options, log=say):
         todo = [j for j in jobs if options.retrain or not j.path.exists()]
         log(f"[run] expected: about {sum(costs[j.name] for j in todo) * unit / 60:.0f} min for {len(todo)} of "
             f"{len(jobs)} jobs ({len(jobs) - len(todo)} finished files to reuse), from the plan's job costs at "
-            f"this machine's speed (the last full default run: {REFERENCE_RUN['minutes']} min at "
-            f"{REFERENCE_RUN['speed']:,} steps/s on {REFERENCE_RUN['processes']} processes)")
+            f"this machine's speed (the last full default run: {REFERENCE_RUN['minutes']} min at a machine "
+            f"speed of {REFERENCE_RUN['speed']:,} on {REFERENCE_RUN['processes']} processes)")
         progress = RunProgress([j.name for j in jobs], costs, unit, started, log)
         try:
             with catching_interrupts():
