@@ -55,7 +55,8 @@ class ParameterNoise(Exploring):
     """Acts with a copy of the actor whose parameters are the actor's plus N(0, sigma^2),
     drawn at each episode's first exploring step. After each episode sigma is multiplied by
     `adapt` if the perturbed actions on that episode's observations were within `target`
-    of the actor's (root mean square), else divided by it (Plappert et al. 2018, §3)."""
+    of the actor's (root mean square), else divided by it (Plappert et al. 2018, §3, who
+adapt every 50 steps; here once an episode)."""
 
     def __init__(self, learner, rng, target=0.2, sigma=0.05, adapt=1.01):
         super().__init__(learner)
