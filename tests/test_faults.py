@@ -310,8 +310,10 @@ def test_a_ctrl_c_whose_exception_python_dropped_still_stops_the_job_loop(tmp_pa
 def test_a_run_started_with_ctrl_c_ignored_keeps_ignoring_it():
     from snnrl.run import executors
     before = signal.signal(signal.SIGINT, signal.SIG_IGN)   # as a shell starts a background job
+    executors.INTERRUPTED.set()                             # an earlier run's Ctrl-C in this process
     try:
         with executors.catching_interrupts():
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            assert not executors.INTERRUPTED.is_set()       # not this run's: its job loop runs
     finally:
         signal.signal(signal.SIGINT, before)

@@ -34,6 +34,7 @@ def catching_interrupts():
     inside a __del__ or a weakref callback (a file the garbage collector closes), and Ctrl-C
     must stop the run all the same. Outside the main thread signals are not ours to take,
     and a process started with Ctrl-C ignored (a shell's background job) keeps ignoring it."""
+    INTERRUPTED.clear()   # a mark of an earlier run's Ctrl-C (in this process) is not this run's
     if threading.current_thread() is not threading.main_thread() or \
             signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         yield
@@ -42,7 +43,6 @@ def catching_interrupts():
     def interrupted(signum, frame):
         INTERRUPTED.set()
         raise KeyboardInterrupt
-    INTERRUPTED.clear()
     previous = signal.signal(signal.SIGINT, interrupted)
     try:
         yield
