@@ -68,13 +68,7 @@ def product_seconds(products, stack, repeats, rng):
         b = np.swapaxes(b, -1, -2) if layout == "g W^T" else b
         run = (lambda: np.multiply(a, b)) if k == 1 else (lambda: np.matmul(a, b))
         loops = max(1, int(2e6 / (stack * m * k * n + 1e4)))
-        best = float("inf")
-        for _ in range(repeats):
-            start = time.perf_counter()
-            for _ in range(loops):
-                run()
-            best = min(best, (time.perf_counter() - start) / loops)
-        total += count * best
+        total += count * best_seconds(lambda: [run() for _ in range(loops)], repeats) / loops
     return total
 
 

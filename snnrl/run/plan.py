@@ -236,7 +236,7 @@ def run(options, log=say):
     check_writable(out)
     with FolderLock(out):
         remove_stale_temporaries(out)
-        readings = Readings(started, log, measure=None, readers=options.jobs)   # as many as its processes
+        readings = Readings(started, log, readers=options.jobs)   # as many as its processes
         speed = readings.read("at the start").speed
         jobs = job_list(options, protocol, out, seeds)
         executor = make_executor(options.jobs, options.dask)

@@ -189,13 +189,13 @@ def measure(rng=None, **counts):
     return Reading(combine(rates), rates)
 
 
-def _reader(barrier, results, index):
+def _reader(barrier, results):
     """One of measure_together's readers: start with the others, report this reading's rates."""
     try:
         barrier.wait(timeout=60)
-        results.put((index, measure_rates(np.random.default_rng(0))))
+        results.put(measure_rates(np.random.default_rng(0)))
     except BaseException as err:   # the parent raises it; a reader never hangs the run
-        results.put((index, f"{type(err).__name__}: {err}"))
+        results.put(f"{type(err).__name__}: {err}")
 
 
 def measure_together(processes=1, timeout=120.0):
@@ -206,11 +206,11 @@ def measure_together(processes=1, timeout=120.0):
         return measure()
     context = multiprocessing.get_context("fork")
     barrier, results = context.Barrier(processes), context.Queue()
-    readers = [context.Process(target=_reader, args=(barrier, results, k), daemon=True) for k in range(processes)]
+    readers = [context.Process(target=_reader, args=(barrier, results), daemon=True) for _ in range(processes)]
     for reader in readers:
         reader.start()
     try:
-        rates = [results.get(timeout=timeout)[1] for _ in readers]
+        rates = [results.get(timeout=timeout) for _ in readers]
     except queue.Empty:
         raise RuntimeError(f"a machine-speed reader gave no reading within {timeout:.0f} s") from None
     finally:
@@ -227,11 +227,11 @@ def measure_together(processes=1, timeout=120.0):
 
 class Readings:
     """A run's readings of the machine speed, each logged as it is taken (`measure`: a
-    function returning a Reading; a test's may return fixed ones)."""
+    function returning a Reading, a test's fixed ones; None: measure_together(readers))."""
 
-    def __init__(self, started, log, measure=measure, clock=time.time, readers=1):
+    def __init__(self, started, log, measure=None, clock=time.time, readers=1):
         self.started, self.log, self.clock, self.readers = started, log, clock, readers
-        self.measure = (lambda: measure_together(readers)) if measure is None else measure
+        self.measure = measure or (lambda: measure_together(readers))   # None: `readers` at once
         self.entries = []
 
     def read(self, at):
