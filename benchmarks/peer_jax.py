@@ -1,7 +1,7 @@
 """The JAX/XLA peer: snnrl's two DDPG updates written in JAX in CleanRL's shape (one
 `jax.jit`-compiled function per update), beside snnrl's own, at the default sizes.
 
-    python benchmarks/peer_jax.py [--updates N] [--rounds N] [--check-updates N]
+    python benchmarks/peer_jax.py [--updates N] [--rounds N] [--check-updates N] [--seeds K]
 
 Needs the extra `bench` (pip install -e ".[bench]": jax, jaxlib, optax), never a
 dependency of the package. What one call computes is what one DDPG.update computes
@@ -36,6 +36,8 @@ on one core), the same batches and noise, in interleaved rounds (snnrl then JAX,
 then snnrl, ...), each call waited for (a training loop acts after every update); min and
 median of the wall time over the rounds, and the min of the CPU time (on a shared machine
 the time a process waits for its core drops out of it); the FLOP floor of an update from benchmarks/floor.py.
+Then, with --seeds K > 1 (default 3), seeds side by side: the peer alone and `jax.vmap`ped over
+K seeds (one compiled call for all, `StackedPeer`), per seed, against snnrl's update alone.
 """
 
 import os
@@ -55,7 +57,7 @@ import argparse  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from functools import partial  # noqa: E402
+from functools import partial, reduce  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import jax  # noqa: E402
@@ -177,7 +179,7 @@ def make_update(actor_fn, cfg):
         noise = jnp.clip(eps, -cfg.target_noise_clip, cfg.target_noise_clip)   # TD3 smoothing
         next_act = jnp.clip(next_act + noise, -1, 1)
         next_sa = jnp.concatenate([next_obs, next_act], axis=1)
-        next_q = jnp.minimum(*(mlp(p, next_sa)[:, 0] for p in state["target_critics"]))
+        next_q = reduce(jnp.minimum, [mlp(p, next_sa)[:, 0] for p in state["target_critics"]])  # one: plain DDPG
         y = (rew + cfg.gamma * (1.0 - terminated) * next_q)[:, None]
         sa = jnp.concatenate([obs, act], axis=1)
         critics, opts, losses = [], [], []
@@ -240,6 +242,57 @@ class JaxPeer:
         step = self.steps[self.calls % self.config.policy_delay == 0]
         self.state, losses = step(self.state, inputs, eps)
         return jax.block_until_ready(losses)
+
+
+class StackedPeer:
+    """JaxPeer for K agents at once: their states stacked on a leading axis, each step
+    `jax.vmap`ped over it and compiled once (seeds side by side, PureJaxRL's way)."""
+
+    def __init__(self, agents):
+        peers = [JaxPeer(a) for a in agents]
+        self.config, self.peer = peers[0].config, peers[0]
+        self.state = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[p.state for p in peers])
+        actor_fn = partial(spiking_actor, time_major=False) if peers[0].spiking else deep_actor
+        self.steps = [jax.jit(jax.vmap(step), donate_argnums=0) for step in make_update(actor_fn, self.config)]
+        self.calls = 0
+
+    def update(self, batches, eps):
+        """One update of every seed: `batches` one (obs, act, rew, next_obs, terminated) per seed."""
+        rows = [(self.peer.actor_input(o), o, a, r, self.peer.actor_input(o2), o2, d) for o, a, r, o2, d in batches]
+        inputs = tuple(np.stack(column) for column in zip(*rows))
+        self.calls += 1
+        step = self.steps[self.calls % self.config.policy_delay == 0]
+        self.state, losses = step(self.state, inputs, eps)
+        return jax.block_until_ready(losses)
+
+
+def stacked_parts(kind, stack, updates, rounds):
+    """(seconds per update of the peer alone, per seed of it vmapped over `stack` seeds),
+    min over interleaved rounds; each seed's agent has weights of its own."""
+    agents = [floor.filled_agent("reach", kind)[0] for _ in range(stack)]
+    for seed, agent in enumerate(agents[1:], 1):   # other weights per seed, as other seeds have
+        for p in agent.actor.parameters() + [q for c in agent.critics for q in c.parameters()]:
+            p.data += np.random.default_rng(seed).normal(0, 1e-3, p.shape).astype(p.dtype)
+    single, stacked = JaxPeer(agents[0]), StackedPeer(agents)
+    cfg, rng = agents[0].config, np.random.default_rng(2)
+    n = max(cfg.policy_delay, updates - updates % cfg.policy_delay)
+    batches = [[a.buffer.sample(cfg.batch_size, rng) for a in agents] for _ in range(n)]
+    noise = [rng.normal(0, cfg.target_noise, (stack, cfg.batch_size, agents[0].act_dim)).astype(np.float32)
+             for _ in range(n)]
+
+    def run(peer_update, one):
+        start = time.perf_counter()
+        for batch, eps in zip(batches, noise):
+            peer_update(batch[0], eps[0]) if one else peer_update(batch, eps)
+        return (time.perf_counter() - start) / n
+    sides = [("alone", lambda: run(single.update, True)), ("vmapped", lambda: run(stacked.update, False))]
+    for _, side in sides:   # compile both variants
+        side()
+    times = {"alone": [], "vmapped": []}
+    for r in range(rounds):
+        for name, side in sides if r % 2 == 0 else sides[::-1]:
+            times[name].append(side())
+    return min(times["alone"]), min(times["vmapped"]) / stack
 
 
 # ---- the checks ----------------------------------------------------------------------
@@ -329,7 +382,11 @@ def main():
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--check-updates", type=int, default=4, help="updates of the update check")
     parser.add_argument("--agents", default="ddpg,hybrid")
+    parser.add_argument("--seeds", type=int, default=3,
+                        help="K: also the peer vmapped over K seeds, per seed (1: alone only)")
     args = parser.parse_args()
+    if args.seeds < 1:
+        parser.error("--seeds must be a positive integer")
     from snnrl.run.plan import machine_speed
     print(f"jax {jax.__version__} ({jax.default_backend()}), optax {optax.__version__}; "
           f"XLA_FLAGS={os.environ['XLA_FLAGS']!r}")
@@ -401,6 +458,18 @@ def main():
     print("wall ms min / median, then the min of the CPU ms per update (the process's, so the time it "
           "waited for a core drops out) and their ratio; floor: the update's matrix products timed "
           "alone with numpy (benchmarks/floor.py), min of the rounds; snnrl/peer from the mins")
+    if args.seeds > 1:
+        print(f"\nseeds side by side: ms per update and seed, the peer alone and vmapped over {args.seeds} "
+              f"seeds ({args.rounds} interleaved rounds, min), against snnrl's update alone above (snnrl "
+              f"trains one seed per process; benchmarks/stacked.py estimates a stacked snnrl update)")
+        print(f"{'agent':>7} {'snnrl':>7} {'peer alone':>11} {'vmapped':>8} {'vmapped/alone':>14} "
+              f"{'snnrl/alone':>12} {'snnrl/vmapped':>14}")
+        for kind in args.agents.split(","):
+            ours = min(min(r[2]) for r in rows if r[0] == kind)
+            with single_thread():
+                alone, vmapped = stacked_parts(kind, args.seeds, args.updates, args.rounds)
+            print(f"{kind:>7} {ours * 1e3:7.2f} {alone * 1e3:11.2f} {vmapped * 1e3:8.2f} {vmapped / alone:14.2f} "
+                  f"{ours / alone:12.2f} {ours / vmapped:14.2f}", flush=True)
     print(f"S = {machine_speed():,.0f} at the end; load average {os.getloadavg()[0]:.2f}")
 
 

@@ -125,61 +125,6 @@ def estimate(parts, stack):
             - (parts["products"] - parts["products stacked"]) - (parts["LIF"] - parts["LIF stacked"]))
 
 
-def jax_parts(kind, stack, updates, rounds):
-    """(seconds per update of the JAX peer alone, per seed of it vmapped over `stack` seeds)."""
-    import jax
-    import peer_jax
-
-    agents = [agent_of(kind, Protocol())[0] for _ in range(stack)]
-    for seed, agent in enumerate(agents[1:], 1):   # other weights per seed, as other seeds have
-        for p in agent.actor.parameters() + [q for c in agent.critics for q in c.parameters()]:
-            p.data += np.random.default_rng(seed).normal(0, 1e-3, p.shape).astype(p.dtype)
-    single, stacked = peer_jax.JaxPeer(agents[0]), StackedPeer(agents, peer_jax, jax)
-    cfg, rng = agents[0].config, np.random.default_rng(2)
-    n = max(cfg.policy_delay, updates - updates % cfg.policy_delay)
-    batches = [[a.buffer.sample(cfg.batch_size, rng) for a in agents] for _ in range(n)]
-    noise = [rng.normal(0, cfg.target_noise, (stack, cfg.batch_size, agents[0].act_dim)).astype(np.float32)
-             for _ in range(n)]
-
-    def run_single():
-        for batch, eps in zip(batches, noise):
-            single.update(batch[0], eps[0])
-
-    def run_stacked():
-        for batch, eps in zip(batches, noise):
-            stacked.update(batch, eps)
-    run_single(), run_stacked()   # compile both variants
-    times = {"alone": [], "vmapped": []}
-    for r in range(rounds):
-        for name, run in (("alone", run_single), ("vmapped", run_stacked))[::1 if r % 2 == 0 else -1]:
-            times[name].append(best_seconds(run, 1) / n)
-    return min(times["alone"]), min(times["vmapped"]) / stack
-
-
-class StackedPeer:
-    """benchmarks/peer_jax.py's JaxPeer for K agents at once: their states stacked on a
-    leading axis, each step `jax.vmap`ped over it and compiled once."""
-
-    def __init__(self, agents, peer_jax, jax):
-        import jax.numpy as jnp
-        from functools import partial
-        peers = [peer_jax.JaxPeer(a) for a in agents]
-        self.jax, self.config, self.peer = jax, peers[0].config, peers[0]
-        self.state = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[p.state for p in peers])
-        actor_fn = partial(peer_jax.spiking_actor, time_major=False) if peers[0].spiking else peer_jax.deep_actor
-        self.steps = [jax.jit(jax.vmap(step), donate_argnums=0) for step in peer_jax.make_update(actor_fn, self.config)]
-        self.calls = 0
-
-    def update(self, batches, eps):
-        """One update of every seed: `batches` one (obs, act, rew, next_obs, terminated) per seed."""
-        rows = [(self.peer.actor_input(o), o, a, r, self.peer.actor_input(o2), o2, d) for o, a, r, o2, d in batches]
-        inputs = tuple(np.stack(column) for column in zip(*rows))
-        self.calls += 1
-        step = self.steps[self.calls % self.config.policy_delay == 0]
-        self.state, losses = step(self.state, inputs, eps)
-        return self.jax.block_until_ready(losses)
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3, help="K, the seeds stacked")
@@ -192,7 +137,7 @@ def main():
     use_jax = not args.no_jax
     if use_jax:
         try:
-            import peer_jax  # noqa: F401  (sets XLA's one-thread flags before jax is imported)
+            import peer_jax  # (sets XLA's one-thread flags before jax is imported)
         except ImportError as err:
             parser.error(f"the JAX peer needs the extra bench (pip install -e \".[bench]\"): {err}; or --no-jax")
         if hasattr(os, "sched_setaffinity"):   # one CPU: XLA's pool then has one thread (peer_jax.py)
@@ -211,7 +156,7 @@ def main():
                     f"{ms['products stacked']:8.2f} {ms['LIF']:7.2f} {ms['LIF stacked']:8.2f} {est * 1e3:9.2f} "
                     f"{est / parts['update']:6.2f}")
             if use_jax:
-                alone, vmapped = jax_parts(kind, args.seeds, args.updates, args.rounds)
+                alone, vmapped = peer_jax.stacked_parts(kind, args.seeds, args.updates, args.rounds)
                 line += f" {alone * 1e3:7.2f} {vmapped * 1e3:8.2f} {vmapped / alone:6.2f} {est / vmapped:13.2f}"
             print(line, flush=True)
     print(f"ms per update and seed, min of the rounds, one thread each; 'stacked': per seed of {args.seeds} "

@@ -133,3 +133,25 @@ def test_the_fixed_point_study_prints_its_table(tmp_path):
         assert row in out, out
     rows = json.loads((tmp_path / "rows.json").read_text())
     assert len(rows) == 5 and (tmp_path / "reach-hybrid-seed3.npz").exists()
+
+
+def test_run_floor_sums_each_row_s_updates_at_its_learner_s_cost(tmp_path):
+    """benchmarks/run_floor.py on a two-row metrics.json: the rows' learners (the default
+    protocol's, plain DDPG's), the CPU seconds, the floor in normalised minutes; and a row
+    that names no task is refused by name."""
+    floor = load("run_floor")
+    assert floor.row_learner("reach_plain", "ddpg")[:2] == ("reach", "plain")
+    assert floor.row_learner("end_to_end_learned", "hybrid")[:2] == ("end_to_end_learned", "default")
+    assert floor.row_learner("transfer_lean", "hybrid")[2].actor_hidden == (32, 32)
+    training = lambda n: {"training": {"updates": [n, n, n]}}  # noqa: E731
+    metrics = tmp_path / "metrics.json"
+    metrics.write_text(json.dumps({"wall_s": 60.0, "reach": {"ddpg": training(100)},
+                                   "reach_plain": {"ddpg": training(200)}, "chained": {"ddpg": {}}}))
+    out = run("run_floor.py", "--metrics", str(metrics), "--no-jax", "--updates", "2", "--rounds", "1")
+    assert "2 rows of" in out and "reach_plain    ddpg      600" in out
+    assert "floor, snnrl's updates:" in out and "normalised min at speed" in out and "(budget 30)" in out
+    metrics.write_text(json.dumps({"reech": {"ddpg": training(1)}}))
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run_floor.py"), "--metrics", str(metrics),
+                           "--no-jax"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+    assert done.returncode == 2 and "row 'reech' names no task" in done.stderr
