@@ -1,10 +1,12 @@
-"""snnrl.exploration: noise on the fingers only and adaptive parameter-space noise, and
-end_to_end_reward's scheme choosing them (design §17)."""
+"""snnrl.exploration: noise on the fingers only, adaptive parameter-space noise and noise
+scaled by a network trained with an entropy bonus, and end_to_end_reward's scheme choosing
+them (design §17)."""
 
 import numpy as np
 import pytest
 
-from snnrl.exploration import FingerNoise, ParameterNoise
+from snnrl.autograd import Tensor
+from snnrl.exploration import EntropyNoise, FingerNoise, ParameterNoise
 from snnrl.experiments import Protocol, make_agent
 from snnrl.her_ddpg import HerDDPG
 from snnrl.tasks import TASKS
@@ -80,8 +82,10 @@ def test_bad_settings_are_named():
                           ({"adapt": 1.0}, "adapt must be a number > 1")):
         with pytest.raises(ValueError, match=words):
             ParameterNoise(learner(), np.random.default_rng(0), **kwargs)
-    with pytest.raises(ValueError, match="exploration must be one of action, fingers, parameters"):
-        RewardScheme(exploration="entropy")
+    with pytest.raises(ValueError, match="sigma_range must be"):
+        EntropyNoise(learner(), np.random.default_rng(0), sigma_range=(0.5, 0.1))
+    with pytest.raises(ValueError, match="exploration must be one of action, fingers, parameters, entropy"):
+        RewardScheme(exploration="soft")
 
 
 def test_the_scheme_wraps_its_learner_and_records_a_choice_only_off_its_default():
@@ -100,3 +104,53 @@ def test_the_scheme_wraps_its_learner_and_records_a_choice_only_off_its_default(
         assert built.takes_info and built.actor is actor and built.steps == 0   # the learner's, delegated
         if choice == "fingers":
             assert built.mask.tolist() == [i == FINGERS for i in range(env.act_dim)]
+
+
+def test_entropy_noise_scales_the_learner_s_own_noise_by_sigma_of_the_state():
+    plain, noisy = learner(), EntropyNoise(learner(), np.random.default_rng(5))
+    for obs in observations(4):
+        clean = plain.act(obs, explore=False)
+        sigma = np.exp(noisy.log_sigma(obs[None]).data[0])
+        expected = np.clip(clean + sigma * plain._unit_noise(), -1, 1)    # the same stream, AR(1) state
+        np.testing.assert_allclose(noisy.act(obs, explore=True), expected, rtol=0, atol=1e-6)
+        assert np.array_equal(noisy.act(obs, explore=False), clean)
+    assert np.all((sigma >= 0.01 - 1e-7) & (sigma <= 1.0 + 1e-7))
+
+
+class Penalised:
+    """A stand-in critic, Q(s, a) = -10 |a|^2 where s_0 > 0 and 0 elsewhere: noise costs
+    only in half of the state space."""
+    fused = False
+
+    def __call__(self, obs, action):
+        weight = Tensor((10.0 * (obs[:, :1] > 0)).astype(np.float32))
+        return -(weight * action * action).sum(axis=1)
+
+
+def test_entropy_noise_learns_less_noise_where_the_critic_says_noise_costs():
+    """Trained against Penalised, sigma(s) falls where s_0 > 0 and rises elsewhere, and the
+    temperature moves the mean log sigma towards the learner's log noise_std()."""
+    inner = learner()
+    states = observations(256, seed=2)
+    for obs in states:
+        inner.buffer.add(obs, np.zeros(inner.act_dim, np.float32), 0.0, obs, False)
+    inner.critics[0] = Penalised()
+    noisy = EntropyNoise(inner, np.random.default_rng(5), lr=3e-3)
+    costly, free = states[states[:, 0] > 0], states[states[:, 0] <= 0]
+    before = [float(noisy.log_sigma(s).data.mean()) for s in (costly, free)]
+    assert abs(before[0] - before[1]) < 0.2                 # no place preferred at the start
+    for _ in range(300):
+        noisy._step()
+    after = [float(noisy.log_sigma(s).data.mean()) for s in (costly, free)]
+    assert after[0] < after[1] - 1.0, (before, after)
+    target = np.log(inner.noise_std())
+    assert abs(noisy.mean_log_sigmas[-1] - target) < abs(noisy.mean_log_sigmas[0] - target)
+    assert len(noisy.alphas) == 300 and noisy.alphas[-1] < noisy.alphas[0]   # sigma above target: alpha down
+
+
+def test_the_scheme_explores_with_entropy_noise_when_told():
+    run = RewardScheme(exploration="entropy").begin(TASKS["end_to_end_reward"], seed=0)
+    protocol = Protocol()
+    built = make_agent("end_to_end_reward", "ddpg", protocol, np.random.default_rng(0), scheme_run=run)
+    assert isinstance(built, EntropyNoise) and isinstance(built.learner, HerDDPG)
+    assert RewardScheme(exploration="entropy").settings()["exploration"] == "entropy"

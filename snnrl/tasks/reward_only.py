@@ -34,12 +34,12 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from snnrl.env import angle, dist
-from snnrl.exploration import FingerNoise, ParameterNoise
+from snnrl.exploration import EntropyNoise, FingerNoise, ParameterNoise
 from snnrl.tasks.pick_place import PickPlaceEnv, signed, workspace_placement
 from snnrl.validate import check_fields, fraction, whole
 from snnrl.world import BOX_SIZE, OPENING_MAX, PAD_BELOW, World, moved_beyond
 
-EXPLORATIONS = ("action", "fingers", "parameters")
+EXPLORATIONS = ("action", "fingers", "parameters", "entropy")
 FINGERS = 2                                  # the action's entry of the fingers' set-point (end_to_end's)
 CLEAR = 0.5 * BOX_SIZE + PAD_BELOW + 0.03    # m above the box centre: the fingers' lower ends 3 cm above it
 
@@ -171,7 +171,8 @@ class RewardScheme:
     exploration: str = "action"
     """how the learner explores past its warm-up: "action", its noise on every action entry;
     "fingers", that noise on the fingers' set-point only; "parameters", adaptive
-    parameter-space noise (snnrl.exploration)"""
+    parameter-space noise; "entropy", that noise scaled per state by a network trained with
+    an entropy bonus (snnrl.exploration)"""
 
     def __post_init__(self):
         share = (lambda v: isinstance(v, (int, float)) and 0.0 <= v <= 1.0, "a number in [0, 1]")
@@ -225,6 +226,8 @@ class RewardTraining:
             return FingerNoise(learner, dims=(FINGERS,))
         if self.scheme.exploration == "parameters":    # a stream of its own: the starts' stay as they are
             return ParameterNoise(learner, self.rng.spawn(1)[0])
+        if self.scheme.exploration == "entropy":
+            return EntropyNoise(learner, self.rng.spawn(1)[0])
         return learner
 
     def start(self, options):
