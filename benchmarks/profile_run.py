@@ -183,13 +183,19 @@ def file_seconds(result, task, trials=None):
         return middle - start, time.process_time() - middle
 
 
+def profiled_tasks():
+    """The trained tasks without a training scheme of their own: their costs are per step,
+    per update and per check, which the full run's counts scale."""
+    return [t for t in trained_tasks() if TASKS[t].scheme is None]
+
+
 def counts(metrics_path):
     """{(task, agent): {"env_steps": [...], "updates": [...]}} of a full run."""
     if not metrics_path:
         return RECORDED
     metrics = json.loads(Path(metrics_path).read_text())
     return {(t, a): {k: metrics[t][a]["training"][k] for k in ("env_steps", "updates")}
-            for t in trained_tasks() for a in AGENTS}
+            for t in profiled_tasks() for a in AGENTS}
 
 
 @single_thread()
@@ -198,11 +204,15 @@ def main():
     parser.add_argument("--metrics", help="a full run's metrics.json (its training counts)")
     parser.add_argument("--results", help="a run's output folder: evaluate its trained actors")
     parser.add_argument("--episodes", type=int, default=4, help="episodes per training environment")
-    parser.add_argument("--tasks", default=",".join(trained_tasks()), help="a part of the run only")
+    parser.add_argument("--tasks", default=",".join(profiled_tasks()), help="a part of the run only")
     parser.add_argument("--agents", default=",".join(AGENTS), help="a part of the run only")
     parser.add_argument("--trials", type=int, help="evaluation trials per environment")
     args = parser.parse_args()
     tasks, agents = args.tasks.split(","), args.agents.split(",")
+    for task in set(tasks) - set(profiled_tasks()):
+        parser.error(f"--tasks: {task!r} is not one this profile scales ({', '.join(profiled_tasks())}): "
+                     + ("its scheme's fixed costs (demonstrations, pretraining) and its own learner are "
+                        "not per-step costs" if task in TASKS and TASKS[task].scheme else "no trained task"))
     full, protocol = counts(args.metrics), Protocol()
     table, results = defaultdict(float), {}
     for task in tasks:

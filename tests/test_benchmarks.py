@@ -79,6 +79,10 @@ def test_profile_run_prints_its_table():
     for row in ("updates", "matrix products", "LIF passes", "Adam", "acting", "environment",
                 "checks", "evaluations", "files", "total"):
         assert row in out
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}   # a task with a scheme: its fixed costs are not per step
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "profile_run.py"), "--tasks",
+                           "end_to_end_learned"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+    assert done.returncode == 2 and "'end_to_end_learned' is not one this profile scales" in done.stderr
 
 
 def test_ab_and_peer_run():
