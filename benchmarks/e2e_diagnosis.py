@@ -46,7 +46,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dataclasses import replace                                       # noqa: E402
 
+from snnrl.env import DIST_FULL, DIST_KNEE                              # noqa: E402
 from snnrl.experiments import AGENTS, Protocol, ablation_protocol, train  # noqa: E402
+from snnrl.exploration import EntropyNoise                             # noqa: E402
 from snnrl.registry import register, unregister                        # noqa: E402
 from snnrl.tasks import TASKS                                          # noqa: E402
 from snnrl.world import BOX_SIZE, FINGER_ABOVE, FINGER_WIDTH, PAD_BELOW  # noqa: E402
@@ -198,11 +200,32 @@ class Recorded:
         return self.scheme.settings()
 
     def begin(self, task, seed):
-        SCHEME_RUNS.append(self.scheme.begin(task, seed))
-        return SCHEME_RUNS[-1]
+        run = self.scheme.begin(task, seed)
+        if hasattr(run, "exploring"):          # keep the learner it builds (its exploration is read)
+            exploring = run.exploring
+            run.exploring = lambda learner: LEARNERS.append(exploring(learner)) or LEARNERS[-1]
+        SCHEME_RUNS.append(run)
+        return run
 
 
-WATCHES, SCHEME_RUNS = [], []
+WATCHES, SCHEME_RUNS, LEARNERS = [], [], []
+BANDS = ((0.0, 0.03), (0.03, 0.10), (0.10, float("inf")))   # m, the grasp point's distance from the box
+
+
+def noise_summary(learner):
+    """EntropyNoise's sigma(s), the mean of its entries, over the replay's observations by
+    the grasp point's distance from the box (decoded from obs 0, 1: snnrl.env.dist
+    inverted), and its mean log sigma and temperature at its first and last step."""
+    obs = learner.buffer.obs[:len(learner.buffer)]
+    gap = DIST_KNEE * np.expm1(np.abs(obs[:, :2]).astype(np.float64) * math.log1p(DIST_FULL / DIST_KNEE))
+    r, sigma = np.hypot(gap[:, 0], gap[:, 1]), np.exp(learner.log_sigma(obs).data).mean(axis=1)
+    bands = [(sigma[(r >= lo) & (r < hi)], lo, hi) for lo, hi in BANDS]
+    parts = [f"{s.mean():.3f} at {lo * 100:g}-{hi * 100:g} cm ({s.size} states)" if s.size else
+             f"none at {lo * 100:g}-{hi * 100:g} cm" for s, lo, hi in bands]
+    ls, alpha = learner.mean_log_sigmas, learner.alphas
+    return (f"entropy noise, sigma over the replay's states by distance from the box: {'; '.join(parts)}; "
+            f"mean log sigma {ls[0]:.2f} -> {ls[-1]:.2f} (sigma {np.exp(ls[0]):.3f} -> {np.exp(ls[-1]):.3f}), "
+            f"alpha {alpha[0]:.3g} -> {alpha[-1]:.3g} over {len(ls)} steps")
 LEVELS = {}       # episode -> the curriculum's level then (end_to_end_reward)
 
 
@@ -265,6 +288,9 @@ def main(argv=None):
             print(f"validation / low start, {args.trials} trials: best check {scores[0]}, final {scores[1]}",
                   flush=True)
         print(table([watch.episodes], args.block), flush=True)
+        if LEARNERS and isinstance(LEARNERS[-1], EntropyNoise) and LEARNERS[-1].alphas:
+            print(noise_summary(LEARNERS[-1]), flush=True)
+        LEARNERS.clear()
         print("learning curve: " + ", ".join(f"{e}: {c:.2f}" + (f" (level {LEVELS[e]:.1f})" if e in LEVELS else "")
                                               for e, c in result["checks"]), flush=True)
     unregister(task.name)

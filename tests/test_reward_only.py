@@ -204,3 +204,27 @@ def test_the_task_is_in_reproduces_outputs(tiny_run):
     assert (out / "fig11_end_to_end_reward.png").stat().st_size > 0
     report = (out / "REPORT.md").read_text()
     assert "| snnrl, reward only (design §17) |" in report and "[end_to_end_reward ddpg seed 0]" in stdout
+
+
+def test_the_diagnosis_places_entropy_noise_by_the_grasp_point_s_distance_from_the_box():
+    """e2e_diagnosis.noise_summary decodes the distance from obs 0, 1 (snnrl.env.dist
+    inverted): states 2 cm and 20 cm from the box fall in the near and the far band."""
+    import importlib.util
+    from pathlib import Path
+    from snnrl.env import dist
+    from snnrl.exploration import EntropyNoise
+    from snnrl.experiments import make_agent
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "e2e_diagnosis.py"
+    spec = importlib.util.spec_from_file_location("e2e_diagnosis", path)
+    diagnosis = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(diagnosis)
+    learner = make_agent("end_to_end_reward", "ddpg", Protocol(), np.random.default_rng(0))
+    obs = np.zeros((30, learner.obs_dim), np.float32)
+    obs[:10, 0], obs[10:, 1] = dist(0.02), -dist(0.2)          # 2 cm beside, 20 cm below
+    for o in obs:
+        learner.buffer.add(o, np.zeros(learner.act_dim, np.float32), 0.0, o, False)
+    noisy = EntropyNoise(learner, np.random.default_rng(1))
+    noisy._step()
+    line = diagnosis.noise_summary(noisy)
+    assert "at 0-3 cm (10 states)" in line and "none at 3-10 cm" in line and "at 10-inf cm (20 states)" in line
+    assert "over 1 steps" in line
