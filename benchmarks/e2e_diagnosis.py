@@ -291,7 +291,7 @@ def main(argv=None):
         if LEARNERS and isinstance(LEARNERS[-1], EntropyNoise) and LEARNERS[-1].alphas:
             print(noise_summary(LEARNERS[-1]), flush=True)
         LEARNERS.clear()
-        print("learning curve: " + ", ".join(f"{e}: {c:.2f}" + (f" (level {LEVELS[e]:.1f})" if e in LEVELS else "")
+        print("learning curve: " + ", ".join(f"{e}: {c:.2f}" + (f" (level {LEVELS[e]:.2f})" if e in LEVELS else "")
                                               for e, c in result["checks"]), flush=True)
     unregister(task.name)
     print(f"\nall seeds ({', '.join(map(str, args.seeds))}), per block of {args.block} episodes:")

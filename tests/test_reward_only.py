@@ -228,3 +228,39 @@ def test_the_diagnosis_places_entropy_noise_by_the_grasp_point_s_distance_from_t
     line = diagnosis.noise_summary(noisy)
     assert "at 0-3 cm (10 states)" in line and "none at 3-10 cm" in line and "at 10-inf cm (20 states)" in line
     assert "over 1 steps" in line
+
+
+def test_nearby_starts_grow_by_random_walks_from_the_starts_that_succeeded():
+    """NearbyStarts (Florensa et al.'s reverse curriculum): the first start is the box's
+    centre; a start that failed seeds nothing, one that succeeded seeds the next walks; every
+    start drawn is on the rails and clear of the box."""
+    from snnrl.tasks.reward_only import NearbyStarts
+    from snnrl.world import OPENING_MAX, X_RANGE, Y_RANGE, World
+    box = (0.1, 0.2, 0.0)
+    starts = NearbyStarts(np.random.default_rng(0), replay=0.0)
+    for _ in range(20):                                     # failures: the pool stays the centre
+        starts.draw(box)
+        starts.record(False)
+    assert starts.good == [(0.0, 0.0)] and starts.level() == 0.0
+    for _ in range(40):
+        x, y = starts.draw(box)
+        assert X_RANGE[0] <= x <= X_RANGE[1] and Y_RANGE[0] <= y <= Y_RANGE[1]
+        assert not World((x, y), box, opening=OPENING_MAX).overlaps_box()
+        assert starts.last == pytest.approx((x - box[0], y - box[1]))
+        starts.record(True)
+    assert len(starts.good) == 41 and starts.level() > 0.05   # the successes moved the pool out
+    replayed = NearbyStarts(np.random.default_rng(1), replay=1.0)
+    assert replayed.draw(box) == (box[0], box[1])           # only old successes: the centre
+
+
+def test_the_scheme_starts_its_curriculum_episodes_nearby_when_told():
+    run = RewardScheme(starts="nearby", held=0.0, between=0.0, workspace=0.0).begin(TASK, seed=0)
+    options = {"start": (0.3, 0.6), "box": (0.0, 0.2, 0.0), "goal": (0.2, 0.2)}
+    first = run.start(dict(options))
+    assert run.kind == "curriculum" and first["start"] != options["start"]
+    run.end({"success": True})
+    assert run.nearby.good[-1] == pytest.approx((first["start"][0], first["start"][1] - 0.2))
+    assert RewardScheme(starts="nearby").settings()["starts"] == "nearby"
+    assert "starts" not in RewardScheme().settings()                    # old checkpoints stay valid
+    with pytest.raises(ValueError, match="starts must be one of approach, nearby"):
+        RewardScheme(starts="far")

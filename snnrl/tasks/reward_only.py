@@ -37,9 +37,10 @@ from snnrl.env import angle, dist
 from snnrl.exploration import EntropyNoise, FingerNoise, ParameterNoise
 from snnrl.tasks.pick_place import PickPlaceEnv, signed, workspace_placement
 from snnrl.validate import check_fields, fraction, whole
-from snnrl.world import BOX_SIZE, OPENING_MAX, PAD_BELOW, World, moved_beyond
+from snnrl.world import BOX_SIZE, OPENING_MAX, PAD_BELOW, X_RANGE, Y_RANGE, World, moved_beyond
 
 EXPLORATIONS = ("action", "fingers", "parameters", "entropy")
+STARTS = ("approach", "nearby")
 FINGERS = 2                                  # the action's entry of the fingers' set-point (end_to_end's)
 CLEAR = 0.5 * BOX_SIZE + PAD_BELOW + 0.03    # m above the box centre: the fingers' lower ends 3 cm above it
 
@@ -168,6 +169,9 @@ class RewardScheme:
     (random actions around the box knock it within a few steps; None: DDPG's)"""
     workspace: float = 0.5
     """share of episodes placed over the whole workspace (DemoScheme's)"""
+    starts: str = "approach"
+    """where the curriculum's episodes start: "approach", on the approach at `level`;
+    "nearby", at a start grown by a random walk from one that succeeded (`NearbyStarts`)"""
     exploration: str = "action"
     """how the learner explores past its warm-up: "action", its noise on every action entry;
     "fingers", that noise on the fingers' set-point only; "parameters", adaptive
@@ -181,16 +185,18 @@ class RewardScheme:
             "curriculum": (lambda v: isinstance(v, bool), "True or False"),
             "level_up": (fraction, "in (0, 1]"), "level_down": (share[0], share[1]),
             "warmup_steps": (lambda v: v is None or whole(v), "an integer >= 0 or None"),
-            "exploration": (lambda v: v in EXPLORATIONS, f"one of {', '.join(EXPLORATIONS)}")})
+            "exploration": (lambda v: v in EXPLORATIONS, f"one of {', '.join(EXPLORATIONS)}"),
+            "starts": (lambda v: v in STARTS, f"one of {', '.join(STARTS)}")})
         check_fields(self, {"between": (lambda v: self.held + v <= 1.0,
                                         f"at most 1 - held ({1.0 - self.held:g})")})
 
     def settings(self):
-        """The fields, but an exploration at its default (a later field, recorded only
-        when it is not, so the checkpoints made before it stay valid)."""
+        """The fields, but an exploration or starts at its default (later fields, recorded
+        only when they are not, so the checkpoints made before them stay valid)."""
         fields = asdict(self)
-        if fields["exploration"] == "action":
-            del fields["exploration"]
+        for name, default in (("exploration", "action"), ("starts", "approach")):
+            if fields[name] == default:
+                del fields[name]
         return fields
 
     def begin(self, task, seed):
@@ -205,6 +211,7 @@ class RewardTraining:
         self.scheme, self.task, self.rng = scheme, task, rng
         self.level = 0.0 if scheme.curriculum else 1.0
         self.levels, self.kind = [], None      # the level after each curriculum episode
+        self.nearby = NearbyStarts(rng.spawn(1)[0]) if scheme.starts == "nearby" else None
 
     def learner(self, algorithm, actor, obs_dim, act_dim, protocol, rng, update_every):
         """The algorithm's relabelling learner (its own learner without relabelling)."""
@@ -242,6 +249,8 @@ class RewardTraining:
             return {"box": box, "goal": options["goal"], "grasped": True}
         if self.kind == "between":
             return {**options, "start": box[:2]}
+        if self.nearby is not None and s.curriculum:
+            return {**options, "start": self.nearby.draw(box)}
         if self.level >= 1.0:
             return options
         return {**options, "start": along_approach(box, options["start"], self.level)}
@@ -250,6 +259,11 @@ class RewardTraining:
         """After each curriculum episode: the level moves away on success, back on failure."""
         s = self.scheme
         if self.kind != "curriculum" or not s.curriculum:
+            return
+        if self.nearby is not None:
+            self.nearby.record(bool(info["success"]))
+            self.level = self.nearby.level()
+            self.levels.append(self.level)
             return
         step = s.level_up if info["success"] else -s.level_down
         self.level = min(1.0, max(0.0, round(self.level + step, 9)))
@@ -272,3 +286,45 @@ def along_approach(box, start, level):
         return bx, by + d
     f = (d - CLEAR) / across
     return bx + f * (sx - bx), top + f * (sy - top)
+
+
+class NearbyStarts:
+    """The reverse curriculum of Florensa et al. 2017 (Algorithm 1) over the grasp point's
+    start relative to the box: new starts are random walks (`walk_steps` steps of N(0,
+    walk_std^2) per axis, "Brownian motion" in the state space) from a start whose episode
+    succeeded, a share `replay` of the starts is one of those old successes, and only starts
+    where the open gripper does not overlap the box and lies on the rails are drawn. Their
+    "good starts" are those with success in [0.1, 0.9] over several rollouts; one rollout per
+    start here, so a success makes a start good. The first good start is the box's centre:
+    the open fingers around the box."""
+
+    def __init__(self, rng, walk_steps=10, walk_std=0.02, replay=0.3, pool=100):
+        self.rng, self.walk_steps, self.walk_std, self.replay, self.pool = rng, walk_steps, walk_std, replay, pool
+        self.good, self.old, self.last = [(0.0, 0.0)], [(0.0, 0.0)], (0.0, 0.0)
+
+    def draw(self, box):
+        """A start (x, y) for the box at `box` (its offset kept for `record`)."""
+        rng, (bx, by) = self.rng, box[:2]
+        for _ in range(100):
+            if rng.random() < self.replay:
+                dx, dy = self.old[rng.integers(len(self.old))]
+            else:
+                dx, dy = self.good[rng.integers(len(self.good))]
+                dx, dy = np.array([dx, dy]) + rng.normal(0.0, self.walk_std, (self.walk_steps, 2)).sum(axis=0)
+            x, y = bx + float(dx), by + float(dy)
+            if (X_RANGE[0] <= x <= X_RANGE[1] and Y_RANGE[0] <= y <= Y_RANGE[1]
+                    and not World((x, y), box, opening=OPENING_MAX).overlaps_box()):
+                self.last = (float(dx), float(dy))
+                return x, y
+        self.last = (0.0, 0.0)
+        return bx, by
+
+    def record(self, success):
+        """The last drawn start joins the good (the newest `pool` of them) and the old on success."""
+        if success:
+            self.good = (self.good + [self.last])[-self.pool:]
+            self.old.append(self.last)
+
+    def level(self):
+        """The median distance of the good starts from the box, m."""
+        return float(np.median([math.hypot(dx, dy) for dx, dy in self.good]))
