@@ -251,6 +251,8 @@ def test_nearby_starts_grow_by_random_walks_from_the_starts_that_succeeded():
     assert len(starts.good) == 41 and starts.level() > 0.05   # the successes moved the pool out
     replayed = NearbyStarts(np.random.default_rng(1), replay=1.0)
     assert replayed.draw(box) == (box[0], box[1])           # only old successes: the centre
+    replayed.record(True)
+    assert replayed.good == [(0.0, 0.0)]                    # not added twice
 
 
 def test_the_scheme_starts_its_curriculum_episodes_nearby_when_told():

@@ -300,13 +300,14 @@ class NearbyStarts:
 
     def __init__(self, rng, walk_steps=10, walk_std=0.02, replay=0.3, pool=100):
         self.rng, self.walk_steps, self.walk_std, self.replay, self.pool = rng, walk_steps, walk_std, replay, pool
-        self.good, self.old, self.last = [(0.0, 0.0)], [(0.0, 0.0)], (0.0, 0.0)
+        self.good, self.old, self.last = [(0.0, 0.0)], [(0.0, 0.0)], None
 
     def draw(self, box):
-        """A start (x, y) for the box at `box` (its offset kept for `record`)."""
+        """A start (x, y) for the box at `box` (a new one's offset kept for `record`)."""
         rng, (bx, by) = self.rng, box[:2]
         for _ in range(100):
-            if rng.random() < self.replay:
+            replayed = rng.random() < self.replay
+            if replayed:
                 dx, dy = self.old[rng.integers(len(self.old))]
             else:
                 dx, dy = self.good[rng.integers(len(self.good))]
@@ -314,14 +315,15 @@ class NearbyStarts:
             x, y = bx + float(dx), by + float(dy)
             if (X_RANGE[0] <= x <= X_RANGE[1] and Y_RANGE[0] <= y <= Y_RANGE[1]
                     and not World((x, y), box, opening=OPENING_MAX).overlaps_box()):
-                self.last = (float(dx), float(dy))
+                self.last = None if replayed else (float(dx), float(dy))
                 return x, y
-        self.last = (0.0, 0.0)
+        self.last = None
         return bx, by
 
     def record(self, success):
-        """The last drawn start joins the good (the newest `pool` of them) and the old on success."""
-        if success:
+        """The last drawn start, a new one, joins the good (the newest `pool` of them) and the
+        old on success; a replayed old start is in both already."""
+        if success and self.last is not None:
             self.good = (self.good + [self.last])[-self.pool:]
             self.old.append(self.last)
 
