@@ -10,7 +10,7 @@ core ever idle. So the run cannot take less, whatever else is made faster. A row
 is the default protocol's (`reach`, `transfer`, ...), plain DDPG's (`*_plain`: ddpg.PLAIN) or
 the energy-aware actor's (`*_lean`: experiments.LEAN), built for the row's task. Some costs
 are left out, which keeps it a floor: end_to_end_learned's behaviour-cloning term and
-end_to_end_reward's relabelling replay (each timed as its agent's plain update), and the
+end_to_end_reward's relabelling replay (each timed as its agent's default update), and the
 energy-aware spiking actor's spike penalty on the peer's side (the peer has none). Before
 timing, a few updates of each peer are checked against snnrl's from the same weights,
 batches and noise, except where the peer leaves that penalty out.
