@@ -11,7 +11,7 @@ when exploring; what it stores and how it learns stay the learner's.
                      trained with soft actor-critic's entropy-regularised objective at the
                      learner's mean noise level (Haarnoja et al. 2018; design §17 item 7)
 
-Before the learner's warm-up ends both act as it does (uniform random actions).
+Before the learner's warm-up ends each acts as it does (uniform random actions).
 """
 
 import copy
