@@ -203,7 +203,11 @@ class Recorded:
         run = self.scheme.begin(task, seed)
         if hasattr(run, "exploring"):          # keep the learner it builds (its exploration is read)
             exploring = run.exploring
-            run.exploring = lambda learner: LEARNERS.append(exploring(learner)) or LEARNERS[-1]
+
+            def kept(learner):
+                LEARNERS.append(exploring(learner))
+                return LEARNERS[-1]
+            run.exploring = kept
         SCHEME_RUNS.append(run)
         return run
 

@@ -112,10 +112,10 @@ def floor_seconds(products, repeats=5, rng=None):
     return seconds, flops
 
 
-def filled_agent(task, kind, seed=0, steps=2000):
-    """An agent of the default protocol with `steps` random transitions in its buffer."""
+def filled_agent(task, kind, seed=0, steps=2000, protocol=None):
+    """An agent of `protocol` (the default's) with `steps` random transitions in its buffer."""
     rng = np.random.default_rng(seed)
-    agent = make_agent(task, kind, Protocol(), rng)
+    agent = make_agent(task, kind, protocol or Protocol(), rng)
     fill(agent, make_env(task, seed=seed), steps, rng)
     return agent, rng
 

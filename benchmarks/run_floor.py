@@ -30,10 +30,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import floor  # noqa: E402  (one update's timing; random transitions)
+import floor  # noqa: E402  (an agent with random transitions; one update's timing)
 
 from snnrl.blas import single_thread  # noqa: E402
-from snnrl.experiments import Protocol, ablation_protocol, lean_protocol, make_agent  # noqa: E402
+from snnrl.experiments import Protocol, ablation_protocol, lean_protocol  # noqa: E402
 from snnrl.results.metrics import BUDGET_MINUTES, REFERENCE_SPEED  # noqa: E402
 from snnrl.tasks import TASKS, make_env  # noqa: E402
 
@@ -67,22 +67,15 @@ def trained_rows(metrics):
     return rows
 
 
-def learner_of(task, agent, protocol, steps=2000):
-    rng = np.random.default_rng(0)
-    learner = make_agent(task, agent, protocol, rng)
-    floor.fill(learner, make_env(task, seed=0), steps, rng)
-    return learner, rng
-
-
 def time_learner(learner, rng, updates, rounds, peer_jax):
     """(snnrl's seconds per update, the JAX peer's or None, the check's largest parameter
     difference or None), min over interleaved rounds."""
+    if peer_jax is None:
+        return floor.update_seconds(learner, rng, updates, rounds), None, None
     cfg = learner.config
     n = max(cfg.policy_delay, updates - updates % cfg.policy_delay)
     batches = [learner.buffer.sample(cfg.batch_size, rng) for _ in range(n)]
     noise = [rng.normal(0.0, cfg.target_noise, (cfg.batch_size, learner.act_dim)) for _ in range(n)]
-    if peer_jax is None:
-        return floor.update_seconds(learner, rng, updates, rounds), None, None
     diff = None
     if not cfg.spike_penalty:
         k = 2 * cfg.policy_delay
@@ -138,7 +131,8 @@ def main():
             task, variant, protocol = learners[row, agent]
             key = (agent, variant, make_env(task).obs_dim)
             if key not in timed:
-                timed[key] = time_learner(*learner_of(task, agent, protocol), args.updates, args.rounds, peer_jax)
+                learner, rng = floor.filled_agent(task, agent, protocol=protocol)
+                timed[key] = time_learner(learner, rng, args.updates, args.rounds, peer_jax)
             ours, theirs, diff = timed[key]
             totals[0] += updates * ours
             line = f"{row:>20} {agent:>7} {updates:8,d} {ours * 1e3:9.2f}"
@@ -152,8 +146,8 @@ def main():
     speeds.append(measure().speed)
     speed = sum(speeds) / len(speeds)
     print(f"machine speed {speeds[1]:,.0f} at the end; load average {os.getloadavg()[0]:.2f}")
-    print(f"check: the largest |parameter difference| from snnrl's after a few updates from the same "
-          f"weights, batches and noise ('no check': the peer leaves the spike penalty out)")
+    print("check: the largest |parameter difference| from snnrl's after a few updates from the same "
+          "weights, batches and noise ('no check': the peer leaves the spike penalty out)")
     for name, seconds in zip(("snnrl", "JAX peer"), totals):
         if seconds:
             minutes = seconds / args.jobs / 60

@@ -38,9 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import floor  # noqa: E402  (the update's products and their timing)
 
 from snnrl.blas import single_thread  # noqa: E402
-from snnrl.experiments import Protocol, make_agent  # noqa: E402
+from snnrl.experiments import Protocol  # noqa: E402
 from snnrl.lif import SpikingActor, lif_backward, lif_forward  # noqa: E402
-from snnrl.tasks import make_env  # noqa: E402
 
 
 def tiny_protocol():
@@ -48,13 +47,6 @@ def tiny_protocol():
     p = Protocol()
     return replace(p, actor_hidden=(4, 4),
                    ddpg=replace(p.ddpg, critic_hidden=(4, 4), batch_size=2, buffer_size=2000))
-
-
-def agent_of(kind, protocol):
-    rng = np.random.default_rng(0)
-    agent = make_agent("reach", kind, protocol, rng)
-    floor.fill(agent, make_env("reach", seed=0), 2000, rng)
-    return agent, rng
 
 
 def product_seconds(products, stack, repeats, rng):
@@ -103,8 +95,8 @@ def best_seconds(run, repeats):
 
 def snnrl_parts(kind, stack, updates, rounds):
     """{part: seconds per update and seed}, the min over interleaved rounds."""
-    agent, rng = agent_of(kind, Protocol())
-    tiny, tiny_rng = agent_of(kind, tiny_protocol())
+    agent, rng = floor.filled_agent("reach", kind)
+    tiny, tiny_rng = floor.filled_agent("reach", kind, protocol=tiny_protocol())
     products, part_rng = floor.update_products(agent), np.random.default_rng(1)
     spiking = isinstance(agent.actor, SpikingActor)
     lif = {k: lif_passes(agent, k, part_rng) for k in (1, stack)} if spiking else None

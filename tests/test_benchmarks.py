@@ -159,3 +159,12 @@ def test_run_floor_sums_each_row_s_updates_at_its_learner_s_cost(tmp_path):
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run_floor.py"), "--metrics", str(metrics),
                            "--no-jax"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
     assert done.returncode == 2 and "row 'reech' names no task" in done.stderr
+
+
+def test_stacked_prints_its_estimate_per_agent():
+    """benchmarks/stacked.py with tiny budgets and no JAX peer: a row per agent, its parts and
+    the stacked estimate."""
+    out = run("stacked.py", "--seeds", "2", "--updates", "2", "--rounds", "1", "--no-jax")
+    rows = {line.split()[0]: line.split() for line in out.splitlines() if line.split()[:1] in (["hybrid"], ["ddpg"])}
+    assert set(rows) == {"hybrid", "ddpg"} and all(len(r) == 9 for r in rows.values())
+    assert float(rows["ddpg"][5]) == 0.0 < float(rows["hybrid"][5])    # LIF passes: the spiking actor's only

@@ -95,7 +95,9 @@ def test_the_scheme_wraps_its_learner_and_records_a_choice_only_off_its_default(
     from snnrl.agents import DDPG_ALGORITHM
     from snnrl.experiments import make_actor
     env = task.env()
-    for choice, kind in (("action", HerDDPG), ("fingers", FingerNoise), ("parameters", ParameterNoise)):
+    assert RewardScheme(exploration="entropy").settings()["exploration"] == "entropy"
+    for choice, kind in (("action", HerDDPG), ("fingers", FingerNoise), ("parameters", ParameterNoise),
+                         ("entropy", EntropyNoise)):
         run = RewardScheme(exploration=choice).begin(task, 3)
         rng = np.random.default_rng(0)
         actor = make_actor("ddpg", env.obs_dim, env.act_dim, Protocol(), rng)
@@ -128,8 +130,8 @@ class Penalised:
 
 
 def test_entropy_noise_learns_less_noise_where_the_critic_says_noise_costs():
-    """Trained against Penalised, sigma(s) falls where s_0 > 0 and rises elsewhere, and the
-    temperature moves the mean log sigma towards the learner's log noise_std()."""
+    """Trained against Penalised, sigma(s) ends lower where s_0 > 0 than elsewhere (from
+    about equal), and the temperature moves the mean log sigma towards log noise_std()."""
     inner = learner()
     states = observations(256, seed=2)
     for obs in states:
@@ -147,10 +149,3 @@ def test_entropy_noise_learns_less_noise_where_the_critic_says_noise_costs():
     assert abs(noisy.mean_log_sigmas[-1] - target) < abs(noisy.mean_log_sigmas[0] - target)
     assert len(noisy.alphas) == 300 and noisy.alphas[-1] < noisy.alphas[0]   # sigma above target: alpha down
 
-
-def test_the_scheme_explores_with_entropy_noise_when_told():
-    run = RewardScheme(exploration="entropy").begin(TASKS["end_to_end_reward"], seed=0)
-    protocol = Protocol()
-    built = make_agent("end_to_end_reward", "ddpg", protocol, np.random.default_rng(0), scheme_run=run)
-    assert isinstance(built, EntropyNoise) and isinstance(built.learner, HerDDPG)
-    assert RewardScheme(exploration="entropy").settings()["exploration"] == "entropy"
